@@ -1,0 +1,152 @@
+"""The backend protocol, the one status enum, shared solver options, and the registry.
+
+Every backend sets its solver up once from a :class:`~pcbf_rt.compiler.CompiledQP`, then each
+:meth:`Backend.solve` reads the QP's refreshed buffers, warm-starts from the previous solution
+and writes the result into ``Backend.z``. Solver quirks, status mapping and version shims live
+only in the backend's own module (style lesson 5). :meth:`Backend.solve` never raises: solver
+exceptions and NaN solutions become :attr:`QpStatus.ERROR` with ``Backend.error`` set, and
+the warm start is dropped so the next solve starts cold.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from pcbf_rt.compiler import CompiledQP
+from pcbf_rt.constraints.base import FloatArray
+from pcbf_rt.errors import BackendError, SolverError
+
+
+class QpStatus(enum.Enum):
+    """Outcome of one QP solve, common to all backends."""
+
+    SOLVED = "solved"
+    INFEASIBLE = "infeasible"
+    MAX_ITER = "max_iter"
+    TIME_LIMIT = "time_limit"
+    ERROR = "error"
+
+
+@dataclass(frozen=True, slots=True)
+class SolverOptions:
+    """Solver settings shared by every backend, mapped onto each solver's own names.
+
+    Attributes:
+        eps: Absolute (and relative) convergence tolerance for iterative solvers.
+        max_iter: Iteration budget per solve (the deadline in iterations).
+        time_limit: Wall-clock budget per solve in [s]; 0 means none (used where supported).
+        quiet: Silence text that solvers print from C/C++ (OSQP to stdout, PIQP to stderr).
+    """
+
+    eps: float = 1e-9
+    max_iter: int = 4000
+    time_limit: float = 0.0
+    quiet: bool = True
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.eps) and self.eps > 0):
+            raise BackendError(f"solver option eps must be finite and > 0, got {self.eps!r}")
+        if not (isinstance(self.max_iter, int) and self.max_iter > 0):
+            raise BackendError(f"solver option max_iter must be a positive integer, got "
+                               f"{self.max_iter!r}")
+        if not (math.isfinite(self.time_limit) and self.time_limit >= 0):
+            raise BackendError(f"solver option time_limit must be ≥ 0 [s], got "
+                               f"{self.time_limit!r}")
+
+
+class Backend(ABC):
+    """A warm-started QP solver bound to one compiled QP.
+
+    Attributes:
+        name: Registry name of the backend.
+        z: Solution of the last solve, shape (n_z,).
+        iterations: Iterations reported by the solver for the last solve.
+        error: Description of the last failure ('' after a successful solve).
+    """
+
+    name: str = "abstract"
+
+    def __init__(self, options: SolverOptions | None = None) -> None:
+        self.options = options or SolverOptions()
+        self.iterations = 0
+        self.error = ""
+        self.z: FloatArray = np.zeros(0)
+        self.qp: CompiledQP | None = None
+
+    def setup(self, qp: CompiledQP) -> None:
+        """Set the solver up once for ``qp``'s dimensions and pattern.
+
+        Args:
+            qp: The compiled QP whose buffers later solves read.
+
+        Raises:
+            SolverError: If the solver rejects the problem at setup.
+        """
+        self.qp = qp
+        self.z = np.zeros(qp.n_z)
+        try:
+            self._setup(qp)
+        except Exception as exc:  # solver packages raise assorted types
+            raise SolverError(f"{self.name}: setup failed: {type(exc).__name__}: {exc}") from exc
+
+    def solve(self) -> QpStatus:
+        """Solve the QP with its current buffers; never raises.
+
+        Returns:
+            The mapped status. On anything but SOLVED the warm start is reset.
+        """
+        try:
+            status = self._solve()
+        except Exception as exc:  # a solver exception must not escape the control loop
+            self.error = f"{type(exc).__name__}: {exc}"
+            status = QpStatus.ERROR
+        else:
+            self.error = ""
+            if status is QpStatus.SOLVED and not math.isfinite(float(self.z.sum())):
+                self.error = "solver returned a non-finite solution"
+                status = QpStatus.ERROR
+        if status is not QpStatus.SOLVED:
+            try:
+                self.reset_warm_start()
+            except Exception as exc:  # pragma: no cover - reported, never raised
+                self.error += f"; reset failed: {exc}"
+        return status
+
+    @abstractmethod
+    def _setup(self, qp: CompiledQP) -> None:
+        """Solver-specific setup."""
+
+    @abstractmethod
+    def _solve(self) -> QpStatus:
+        """Solver-specific update + solve; write the solution into ``self.z``."""
+
+    def reset_warm_start(self) -> None:
+        """Forget the previous solution so the next solve starts cold."""
+
+    @staticmethod
+    def version() -> str:
+        """Version string of the underlying solver package."""
+        return "unknown"
+
+
+def make_backend(name: str, options: SolverOptions | None = None) -> Backend:
+    """Create a backend by registry name.
+
+    Args:
+        name: ``daqp``, ``osqp``, ``proxsuite``, ``piqp`` or ``qpsolvers:<solver>``.
+        options: Shared solver options.
+
+    Returns:
+        An un-setup backend.
+
+    Raises:
+        BackendError: For an unknown name, listing the allowed ones.
+    """
+    from pcbf_rt.backends import registry
+
+    return registry.create(name, options)

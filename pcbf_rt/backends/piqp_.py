@@ -1,0 +1,73 @@
+"""PIQP backend: dense interior-point solver, set up once and updated each step.
+
+PIQP needs Fortran-ordered matrices: the compiler's C-ordered rows are copied into a
+preallocated Fortran buffer. Infinite bounds are passed as ±inf: a large finite stand-in
+(1e20) made PIQP treat the row as a real distant bound and hit its iteration limit. Rows
+unbounded on both sides (inactive min-pieces) make PIQP print a notice on every update, so
+updates and solves run with stdout and stderr silenced. Interior-point iterates stop short of bounds when
+u_ref sits exactly on one (5.9e-5 measured at t = 0 of the adaptive-cruise example whatever
+eps_abs/eps_rel); checking the duality gap to 1e-12 brings that to 5e-7 in 15 iterations.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import piqp
+
+from pcbf_rt.backends._quiet import SilencedOutput
+from pcbf_rt.backends.base import Backend, QpStatus
+from pcbf_rt.compiler import CompiledQP
+
+_STATUS = {
+    piqp.PIQP_SOLVED: QpStatus.SOLVED,
+    piqp.PIQP_MAX_ITER_REACHED: QpStatus.MAX_ITER,
+    piqp.PIQP_PRIMAL_INFEASIBLE: QpStatus.INFEASIBLE,
+    piqp.PIQP_DUAL_INFEASIBLE: QpStatus.ERROR,
+    piqp.PIQP_NUMERICS: QpStatus.ERROR,
+    piqp.PIQP_UNSOLVED: QpStatus.ERROR,
+    piqp.PIQP_INVALID_SETTINGS: QpStatus.ERROR,
+}
+
+
+class PiqpBackend(Backend):
+    """Dense PIQP (setup once, update)."""
+
+    name = "piqp"
+
+    def _setup(self, qp: CompiledQP) -> None:
+        self._quiet = SilencedOutput((1, 2), self.options.quiet)
+        self._G = np.asfortranarray(qp.A)
+        solver = piqp.DenseSolver()
+        s = solver.settings
+        s.verbose = False
+        s.eps_abs = self.options.eps
+        s.eps_rel = 1e-12
+        s.check_duality_gap = True
+        s.eps_duality_gap_abs = 1e-3 * self.options.eps
+        s.eps_duality_gap_rel = 1e-14
+        s.max_iter = min(self.options.max_iter, 250)
+        with self._quiet:
+            solver.setup(np.asfortranarray(qp.P), qp.q, None, None, self._G, qp.lo, qp.hi,
+                         None, None)
+        self._solver = solver
+
+    def _solve(self) -> QpStatus:
+        qp = self.qp
+        assert qp is not None
+        np.copyto(self._G, qp.A)
+        solver = self._solver
+        with self._quiet:
+            solver.update(None, qp.q, None, None, self._G, qp.lo, qp.hi, None, None)
+            status = _STATUS.get(solver.solve(), QpStatus.ERROR)
+        res = solver.result
+        self.iterations = int(res.info.iter)
+        if status is QpStatus.SOLVED:
+            self.z[:] = res.x
+        return status
+
+    @staticmethod
+    def version() -> str:
+        """Installed PIQP version."""
+        from importlib.metadata import version
+
+        return version("piqp")

@@ -1,0 +1,58 @@
+"""Generic backend through qpsolvers: any installed solver, set up from scratch every call.
+
+This is the generic path and the naive baseline the benchmarks compare against; it has no
+warm start. Two-sided rows are split into one-sided ones, infinite sides dropped.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import qpsolvers
+
+from pcbf_rt.backends.base import Backend, QpStatus
+from pcbf_rt.compiler import CompiledQP
+from pcbf_rt.errors import BackendError
+
+
+class QpsolversBackend(Backend):
+    """Stateless qpsolvers call for solver ``solver_name``."""
+
+    def __init__(self, solver_name: str, options: object = None) -> None:
+        if solver_name not in qpsolvers.available_solvers:
+            raise BackendError(f"qpsolvers solver {solver_name!r} is not available; installed: "
+                               f"{', '.join(sorted(qpsolvers.available_solvers))}")
+        super().__init__(options)  # type: ignore[arg-type]
+        self.solver_name = solver_name
+        self.name = f"qpsolvers:{solver_name}"
+
+    def _setup(self, qp: CompiledQP) -> None:
+        pass
+
+    def _solve(self) -> QpStatus:
+        qp = self.qp
+        assert qp is not None
+        up = np.isfinite(qp.hi)
+        dn = np.isfinite(qp.lo)
+        G = np.vstack([qp.A[up], -qp.A[dn]])
+        h = np.concatenate([qp.hi[up], -qp.lo[dn]])
+        problem = qpsolvers.Problem(qp.P, qp.q, G, h)
+        sol = qpsolvers.solve_problem(problem, solver=self.solver_name,
+                                      **_tolerances(self.solver_name, self.options.eps))
+        if not sol.found or sol.x is None:
+            return QpStatus.INFEASIBLE
+        self.z[:] = sol.x
+        return QpStatus.SOLVED
+
+    def version(self) -> str:  # type: ignore[override]
+        """Version of qpsolvers and the chosen solver."""
+        return f"qpsolvers {qpsolvers.__version__}"
+
+
+def _tolerances(solver: str, eps: float) -> dict[str, float]:
+    """Map the shared tolerance onto each solver's own option names."""
+    return {
+        "osqp": {"eps_abs": eps, "eps_rel": eps, "polishing": True},
+        "proxqp": {"eps_abs": eps, "eps_rel": 0.0},
+        "piqp": {"eps_abs": eps, "eps_rel": 1e-12},
+        "clarabel": {"tol_gap_abs": eps, "tol_gap_rel": eps, "tol_feas": eps},
+    }.get(solver, {})  # type: ignore[return-value]

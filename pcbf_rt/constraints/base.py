@@ -1,0 +1,144 @@
+"""The row-block protocol every constraint kind implements (design §2).
+
+A :class:`RowBlock` declares, once, how many rows it owns and which columns of the decision
+vector z = (u, k̇) each row may touch. The compiler lays all blocks out in one matrix, binds each
+block to views of its rows, and from then on the block only writes numbers into those views.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+INF = math.inf
+
+
+@dataclass(frozen=True, slots=True)
+class Layout:
+    """Column layout of the decision vector z = (u, k̇).
+
+    Attributes:
+        n_x: State dimension n.
+        n_u: Input dimension m; u occupies columns [0, n_u).
+        n_k: Stored parameter dimension.
+        n_kd: Tangent dimension of k̇; k̇ occupies columns [n_u, n_u + n_kd).
+    """
+
+    n_x: int
+    n_u: int
+    n_k: int
+    n_kd: int
+
+    @property
+    def n_z(self) -> int:
+        """Number of decision variables m + n_kd."""
+        return self.n_u + self.n_kd
+
+
+class StepContext:
+    """Per-step data shared by all blocks; buffers are preallocated and refreshed in place.
+
+    Attributes:
+        x: State, shape (n,).
+        k: Parameter, shape (n_k,).
+        t: Time in [s].
+        dt: Control period in [s] (zero-order hold of u and k̇ over one step).
+        fx: Drift f(x), shape (n,).
+        gx: Input matrix g(x), shape (n, m).
+        z: Last QP solution (u, k̇), shape (n_z,); valid after a solve.
+    """
+
+    def __init__(self, layout: Layout, dt: float) -> None:
+        self.layout = layout
+        self.dt = dt
+        self.x = np.zeros(layout.n_x)
+        self.k = np.zeros(layout.n_k)
+        self.t = 0.0
+        self.fx = np.zeros(layout.n_x)
+        self.gx = np.zeros((layout.n_x, layout.n_u))
+        self.z = np.zeros(layout.n_z)
+
+
+class RowBlock(ABC):
+    """A block of constraint rows ``lo ≤ A_rows·z ≤ hi`` with a pattern fixed at compile time.
+
+    Subclasses set ``name`` and ``n_rows`` in their constructor and implement :meth:`pattern`
+    and :meth:`fill`. After :meth:`bind`, ``self.A`` (n_rows, n_z), ``self.lo`` and ``self.hi``
+    (n_rows,) are views into the compiled QP's buffers; :meth:`fill` writes into them in place.
+    Entries outside the declared pattern must stay zero; the compiler checks this for sparse
+    backends and raises if a block breaks it.
+    """
+
+    name: str
+    n_rows: int
+    soft: bool = False
+    """Whether the infeasibility slack (design §6) may relax these rows."""
+
+    A: FloatArray
+    lo: FloatArray
+    hi: FloatArray
+
+    @abstractmethod
+    def pattern(self, layout: Layout) -> BoolArray:
+        """Return the structural pattern of this block's rows.
+
+        Args:
+            layout: Column layout of z.
+
+        Returns:
+            Boolean mask, shape (n_rows, n_z): True where a row may hold a nonzero.
+        """
+
+    def bind(self, A: FloatArray, lo: FloatArray, hi: FloatArray) -> None:
+        """Attach the block to its row views (called once by the compiler).
+
+        Args:
+            A: View of the block's rows of the constraint matrix, shape (n_rows, n_z).
+            lo: View of the rows' lower bounds, shape (n_rows,).
+            hi: View of the rows' upper bounds, shape (n_rows,).
+        """
+        self.A = A
+        self.lo = lo
+        self.hi = hi
+
+    @abstractmethod
+    def fill(self, ctx: StepContext) -> None:
+        """Write this step's row values and bounds into the bound views.
+
+        Args:
+            ctx: The step's shared data (x, k, t, dt, f(x), g(x)).
+
+        Raises:
+            ModelError: If a user function fails, naming this constraint.
+        """
+
+    def refine(self, ctx: StepContext) -> bool:
+        """Optionally tighten rows after a solve (e.g. LMI refinement cuts).
+
+        Args:
+            ctx: Step data; ``ctx.z`` holds the solution just computed.
+
+        Returns:
+            True if rows changed and the QP must be solved again.
+        """
+        return False
+
+    def guard_margin(self, k: FloatArray, t: float) -> float:
+        """Smallest constraint value at a candidate parameter, for the sample-exact guard.
+
+        Args:
+            k: Candidate next parameter, shape (n_k,).
+            t: Time of the next sample in [s].
+
+        Returns:
+            A value ≥ 0 iff the block's parameter constraints hold at (k, t); +inf if the
+            block constrains nothing about k.
+        """
+        return INF

@@ -1,0 +1,267 @@
+"""The embeddable safety filter: compile once, one call per control step (paper Problem 2).
+
+    flt = SafetyFilter(problem, backend="daqp", dt=0.01)
+    u = flt(x, u_ref, t)     # solves eq. (9), advances k by dt, returns the safe input
+    flt.last                 # StepRecord of that call
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from pcbf_rt.backends.base import Backend, QpStatus, SolverOptions, make_backend
+from pcbf_rt.compiler import CompiledQP
+from pcbf_rt.constraints.barrier import MinBarrier
+from pcbf_rt.constraints.base import FloatArray, Layout, RowBlock, StepContext
+from pcbf_rt.constraints.inputs import InputRows
+from pcbf_rt.constraints.param import ParamRows
+from pcbf_rt.errors import InfeasibleError, InputError, ProblemError
+from pcbf_rt.problem import Problem
+from pcbf_rt.record import InfeasiblePolicy, StepRecord, StepStatus
+from pcbf_rt.relax import SlackQP
+
+_GUARD_HALVINGS = 30
+
+
+class SafetyFilter:
+    """PCBF-QP safety filter with a compiled, warm-started QP.
+
+    Attributes:
+        problem: The problem definition.
+        dt: Control period in [s].
+        qp: The compiled QP (buffers of the current step).
+        backend: The warm-started solver backend.
+        last: Record of the last successful call (None before the first).
+    """
+
+    def __init__(
+        self,
+        problem: Problem,
+        backend: str = "daqp",
+        dt: float = 0.01,
+        *,
+        k0: Any = None,
+        infeasible: str | InfeasiblePolicy = InfeasiblePolicy.SLACK,
+        solver_options: SolverOptions | None = None,
+        guard: bool = True,
+        max_refine_rounds: int = 0,
+    ) -> None:
+        """Compile ``problem`` and set the backend up once.
+
+        Args:
+            problem: The PCBF-QP problem.
+            backend: ``daqp`` (default), ``osqp``, ``proxsuite``, ``piqp`` or
+                ``qpsolvers:<solver>``.
+            dt: Control period in [s] (> 0); the step's k-update and sampled-data rows use it.
+            k0: Initial parameter, shape (n_k,); the problem's ``k0`` by default.
+            infeasible: Policy when the QP cannot be solved: ``"slack"`` or ``"raise"``.
+            solver_options: Shared tolerance / iteration / time budget.
+            guard: Keep every parameter constraint ≥ 0 at every sample by backtracking the
+                k-step (design §5).
+            max_refine_rounds: Upper bound on re-solves requested by blocks' ``refine``.
+
+        Raises:
+            ProblemError: For invalid dt or policy.
+            BackendError: For an unknown backend name.
+        """
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+            raise ProblemError(f"dt must be finite and > 0 [s], got {dt!r}")
+        try:
+            self.policy = InfeasiblePolicy(infeasible)
+        except ValueError:
+            allowed = ", ".join(p.value for p in InfeasiblePolicy)
+            raise ProblemError(f"infeasible policy {infeasible!r} unknown; allowed: "
+                               f"{allowed}") from None
+        self.problem = problem
+        self.dt = float(dt)
+        space = problem.space
+        self.layout = Layout(problem.n_x, problem.n_u, space.dim, space.tangent_dim)
+        self.barrier = MinBarrier(problem.barrier, problem.alpha_fn)
+        self.rho_rows = ParamRows(problem.rho, problem.alpha_rho_fn)
+        blocks: list[RowBlock] = [InputRows(problem.inputs), self.barrier, self.rho_rows,
+                                  *problem.blocks]
+        self.qp = CompiledQP(self.layout, blocks, problem.W, problem.mu, problem.V)
+        self._guarded = [b for b in blocks if type(b).guard_margin is not RowBlock.guard_margin]
+        self._refining = [b for b in blocks if type(b).refine is not RowBlock.refine]
+        self.guard = guard
+        self.max_refine_rounds = max_refine_rounds
+        self.backend_name = backend
+        self.backend: Backend = make_backend(backend, solver_options)
+        self.backend.setup(self.qp)
+        self._slack_qp = SlackQP(self.qp)
+        self._slack_backend: Backend | None = None
+        self._solver_options = solver_options
+        self._ctx = StepContext(self.layout, self.dt)
+        self._k = problem.check_k(problem.k0 if k0 is None else k0, "k0")
+        self._k_next = np.zeros(space.dim)
+        self._dk = np.zeros(space.tangent_dim)
+        self._uref = np.zeros(problem.n_u)
+        self._t_last = -math.inf
+        self.last: StepRecord | None = None
+
+    # ------------------------------------------------------------------ state
+    @property
+    def k(self) -> FloatArray:
+        """Current parameter (a copy), shape (n_k,)."""
+        return self._k.copy()
+
+    def reset(self, k0: Any = None) -> None:
+        """Restart from parameter ``k0`` (the problem's default if None) with a cold solver.
+
+        Args:
+            k0: New parameter, shape (n_k,).
+
+        Raises:
+            InputError: If ``k0`` has the wrong shape or is not finite (state unchanged).
+        """
+        k = self.problem.check_k(self.problem.k0 if k0 is None else k0, "k0")
+        self._k[:] = k
+        self._t_last = -math.inf
+        self.last = None
+        self.backend.reset_warm_start()
+        if self._slack_backend is not None:
+            self._slack_backend.reset_warm_start()
+
+    # --------------------------------------------------------------- checking
+    def _vector(self, value: Any, size: int, argument: str, out: FloatArray) -> None:
+        if isinstance(value, np.ndarray) and value.dtype == np.float64:
+            arr = value
+        else:
+            try:
+                arr = np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise InputError(argument, f"must be a float vector of shape ({size},), got "
+                                           f"{value!r}") from None
+        if arr.shape != (size,):
+            if arr.size == size and arr.ndim <= 1:
+                arr = arr.reshape(size)
+            else:
+                raise InputError(argument, f"must have shape ({size},), got {arr.shape}")
+        if not math.isfinite(float(arr.sum())) and not np.isfinite(arr).all():
+            raise InputError(argument, f"must be finite, got {arr.tolist()}")
+        out[:] = arr
+
+    # ------------------------------------------------------------------- step
+    def __call__(self, x: Any, u_ref: Any, t: float) -> FloatArray:
+        """Filter ``u_ref`` at state ``x`` and time ``t``; advance k by one step.
+
+        Args:
+            x: State, shape (n,).
+            u_ref: Reference input, shape (m,) (a scalar when m = 1).
+            t: Time in [s]; must not decrease between calls.
+
+        Returns:
+            The safe input u, shape (m,) (also ``self.last.u``).
+
+        Raises:
+            InputError: Bad x, u_ref or t; the filter state (k, warm start) is unchanged.
+            ModelError: A user function failed, naming the constraint; state unchanged.
+            InfeasibleError: The QP failed and the policy is ``"raise"``; state unchanged.
+        """
+        ctx = self._ctx
+        problem = self.problem
+        try:
+            tf = float(t)
+        except (TypeError, ValueError):
+            raise InputError("t", f"must be a finite float [s], got {t!r}") from None
+        if not math.isfinite(tf):
+            raise InputError("t", f"must be finite, got {tf}")
+        if tf < self._t_last:
+            raise InputError("t", f"went backwards: {tf} < previous {self._t_last}")
+        self._vector(x, self.layout.n_x, "x", ctx.x)
+        self._vector(u_ref, self.layout.n_u, "u_ref", self._uref)
+        ctx.t = tf
+        ctx.k[:] = self._k
+        ctx.fx[:] = problem.drift(ctx.x)
+        ctx.gx[:] = problem.input_matrix(ctx.x)
+        qp = self.qp
+        qp.fill(ctx)
+        qp.set_reference(self._uref)
+
+        backend = self.backend
+        t0 = time.perf_counter()
+        qp_status = backend.solve()
+        iterations = backend.iterations
+        solves = 1
+        if qp_status is QpStatus.SOLVED and self._refining:
+            np.copyto(ctx.z, backend.z)
+            for _ in range(self.max_refine_rounds):
+                changed = False
+                for block in self._refining:
+                    changed = block.refine(ctx) or changed
+                if not changed:
+                    break
+                qp_status = backend.solve()
+                iterations += backend.iterations
+                solves += 1
+                if qp_status is not QpStatus.SOLVED:
+                    break
+                np.copyto(ctx.z, backend.z)
+        error = backend.error
+        slack = 0.0
+        if qp_status is QpStatus.SOLVED:
+            z = backend.z
+            status = StepStatus.OPTIMAL
+        else:
+            if self.policy is InfeasiblePolicy.RAISE:
+                raise InfeasibleError(f"PCBF-QP not solved at t={tf}: {qp_status.value}"
+                                      + (f" ({error})" if error else ""))
+            z, slack, extra = self._relaxed_solve(tf, qp_status, error)
+            iterations += extra
+            solves += 1
+            status = StepStatus.RELAXED
+        solve_time = time.perf_counter() - t0
+
+        m = self.layout.n_u
+        kdot = z[m:]
+        scale = self._advance_k(kdot, tf)
+        record = StepRecord(
+            t=tf, u=z[:m].copy(), kdot=kdot * scale, k=ctx.k.copy(), k_next=self._k_next.copy(),
+            status=status, qp_status=qp_status, h=float(self.barrier.values.min()),
+            pieces=self.barrier.values.copy(), imposed=self.barrier.imposed.copy(),
+            rho=self.rho_rows.values.copy(), slack=slack, iterations=iterations, solves=solves,
+            solve_time=solve_time, guard_scale=scale, error=error)
+        self._k[:] = self._k_next
+        self._t_last = tf
+        self.last = record
+        return record.u
+
+    def _relaxed_solve(self, t: float, qp_status: QpStatus,
+                       error: str) -> tuple[FloatArray, float, int]:
+        """Solve the exact-penalty slack QP (design §6)."""
+        if self._slack_backend is None:
+            self._slack_qp.sync()
+            self._slack_backend = make_backend(self.backend_name, self._solver_options)
+            self._slack_backend.setup(self._slack_qp)
+        else:
+            self._slack_qp.sync()
+        sb = self._slack_backend
+        st = sb.solve()
+        if st is not QpStatus.SOLVED:
+            raise InfeasibleError(f"PCBF-QP not solved at t={t} ({qp_status.value}"
+                                  f"{'; ' + error if error else ''}) and its slack relaxation "
+                                  f"failed too ({st.value}{'; ' + sb.error if sb.error else ''})")
+        nz = self.qp.n_z
+        return sb.z[:nz], self._slack_qp.slack(sb.z), sb.iterations
+
+    def _advance_k(self, kdot: FloatArray, t: float) -> float:
+        """k_next = retract(k, s·dt·k̇) with the largest s ∈ {1, ½, ¼, …, 0} keeping ρ ≥ 0."""
+        space = self.problem.space
+        np.multiply(kdot, self.dt, out=self._dk)
+        space.retract(self._k, self._dk, self._k_next)
+        if not self.guard or not self._guarded:
+            return 1.0
+        t_next = t + self.dt
+        scale = 1.0
+        for _ in range(_GUARD_HALVINGS):
+            if all(b.guard_margin(self._k_next, t_next) >= 0.0 for b in self._guarded):
+                return scale
+            scale *= 0.5
+            np.multiply(kdot, scale * self.dt, out=self._dk)
+            space.retract(self._k, self._dk, self._k_next)
+        self._k_next[:] = self._k
+        return 0.0

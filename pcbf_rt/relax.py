@@ -1,0 +1,71 @@
+"""Exact-penalty slack relaxation of an infeasible PCBF-QP step (design §6).
+
+The relaxed QP adds one slack s_i ≥ 0 per soft row (barrier and parameter rows):
+
+    minimise ½ zᵀPz + qᵀz + w·Σ s_i + ½ε‖s‖²   s.t.  lo_i ≤ a_iᵀz + s_i (soft rows),
+                                                       input rows unchanged, s ≥ 0.
+
+For w larger than the largest multiplier of the soft rows the penalty is exact: the relaxed
+solution has s = 0 and equals the PCBF-QP solution whenever the PCBF-QP is feasible (the small
+ε > 0 keeps the Hessian positive definite for DAQP and does not change exactness, since the
+optimality condition for s_i = 0 is λ_i ≤ w). It is compiled once, next to the main QP, and only
+solved on steps where the main QP fails.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pcbf_rt.compiler import CompiledQP, QpData
+from pcbf_rt.constraints.base import FloatArray
+
+DEFAULT_WEIGHT = 1e6
+_EPS = 1e-6
+
+
+class SlackQP(QpData):
+    """Relaxed copy of a compiled QP with one ℓ1-penalised slack per soft row.
+
+    Attributes:
+        weight: Penalty w on Σ s_i.
+        n_slack: Number of slack variables.
+    """
+
+    def __init__(self, qp: CompiledQP, weight: float = DEFAULT_WEIGHT) -> None:
+        """Build the relaxation of ``qp``.
+
+        Args:
+            qp: The main compiled QP.
+            weight: Exact-penalty weight w (> largest expected multiplier).
+        """
+        self.main = qp
+        self.weight = weight
+        soft = np.flatnonzero(qp.soft_rows)
+        self.n_slack = soft.size
+        nz, ns, nr = qp.n_z, soft.size, qp.n_rows
+        P = np.zeros((nz + ns, nz + ns))
+        P[:nz, :nz] = qp.P
+        P[nz:, nz:] = _EPS * np.eye(ns)
+        pattern = np.zeros((nr + ns, nz + ns), dtype=bool)
+        pattern[:nr, :nz] = qp.pattern
+        pattern[soft, nz + np.arange(ns)] = True
+        pattern[nr + np.arange(ns), nz + np.arange(ns)] = True
+        super().__init__(P, pattern)
+        self.A[soft, nz + np.arange(ns)] = 1.0
+        self.A[nr + np.arange(ns), nz + np.arange(ns)] = 1.0
+        self.lo[nr:] = 0.0
+        self.q[nz:] = weight
+        self._soft = soft
+
+    def sync(self) -> None:
+        """Copy the main QP's current values in (rare path: only after a failed solve)."""
+        qp = self.main
+        nz, nr = qp.n_z, qp.n_rows
+        self.q[:nz] = qp.q
+        self.A[:nr, :nz] = qp.A
+        self.lo[:nr] = qp.lo
+        self.hi[:nr] = qp.hi
+
+    def slack(self, z: FloatArray) -> float:
+        """Total slack Σ s_i of a relaxed solution ``z`` (shape (n_z + n_slack,))."""
+        return float(np.sum(np.maximum(z[self.main.n_z:], 0.0)))

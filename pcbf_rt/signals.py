@@ -1,0 +1,235 @@
+"""Scenario signals as data: leader positions d(t) and reference inputs u_ref(t).
+
+Every signal has ``value(t)`` and ``rate(t)`` (the exact time derivative of the same
+definition; right derivative at kinks). Leader profiles must be non-decreasing (the paper's
+§4.1 rule 3 and the time-varying ρ remark of §3 need ḋ ≥ 0); :meth:`Signal.check_monotone`
+verifies it.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from pcbf_rt.errors import ProblemError
+
+
+class Signal(ABC):
+    """A scalar function of time."""
+
+    kind: str = "abstract"
+
+    @abstractmethod
+    def value(self, t: float) -> float:
+        """Value at time t [s]."""
+
+    @abstractmethod
+    def rate(self, t: float) -> float:
+        """Time derivative at t [1/s] (right derivative at kinks)."""
+
+    def __call__(self, t: float) -> float:
+        """Alias for :meth:`value`."""
+        return self.value(t)
+
+    def min_rate(self, t_end: float) -> float:
+        """Smallest rate over [0, t_end] (exact where the kind knows it)."""
+        n = 2001
+        return min(self.rate(t_end * i / (n - 1)) for i in range(n))
+
+
+@dataclass(frozen=True)
+class Constant(Signal):
+    """``value`` for all t."""
+
+    level: float
+    kind: str = field(default="constant", init=False)
+
+    def value(self, t: float) -> float:
+        """Return the constant."""
+        return self.level
+
+    def rate(self, t: float) -> float:
+        """Return 0."""
+        return 0.0
+
+    def min_rate(self, t_end: float) -> float:
+        """Return 0."""
+        return 0.0
+
+
+@dataclass(frozen=True)
+class Linear(Signal):
+    """``start + speed·t``."""
+
+    start: float
+    speed: float
+    kind: str = field(default="linear", init=False)
+
+    def value(self, t: float) -> float:
+        """Return start + speed·t."""
+        return self.start + self.speed * t
+
+    def rate(self, t: float) -> float:
+        """Return speed."""
+        return self.speed
+
+    def min_rate(self, t_end: float) -> float:
+        """Return speed."""
+        return self.speed
+
+
+@dataclass(frozen=True)
+class PiecewiseLinear(Signal):
+    """Linear interpolation through knots (times ascending); constant outside them."""
+
+    times: tuple[float, ...]
+    values: tuple[float, ...]
+    kind: str = field(default="piecewise_linear", init=False)
+
+    def __post_init__(self) -> None:
+        if len(self.times) != len(self.values) or len(self.times) < 1:
+            raise ProblemError("piecewise_linear needs equally many (≥ 1) times and values")
+        if any(b <= a for a, b in zip(self.times, self.times[1:], strict=False)):
+            raise ProblemError(f"piecewise_linear times must increase strictly, got "
+                               f"{list(self.times)}")
+
+    def _segment(self, t: float) -> int:
+        return bisect.bisect_right(self.times, t) - 1
+
+    def value(self, t: float) -> float:
+        """Interpolated value."""
+        ts, vs = self.times, self.values
+        if t <= ts[0]:
+            return vs[0]
+        if t >= ts[-1]:
+            return vs[-1]
+        i = self._segment(t)
+        w = (t - ts[i]) / (ts[i + 1] - ts[i])
+        return vs[i] + w * (vs[i + 1] - vs[i])
+
+    def rate(self, t: float) -> float:
+        """Slope of the segment containing t (right derivative)."""
+        ts, vs = self.times, self.values
+        if t < ts[0] or t >= ts[-1]:
+            return 0.0
+        i = self._segment(t)
+        return (vs[i + 1] - vs[i]) / (ts[i + 1] - ts[i])
+
+    def min_rate(self, t_end: float) -> float:
+        """Smallest segment slope (0 outside the knots)."""
+        slopes = [(b - a) / (tb - ta) for a, b, ta, tb in
+                  zip(self.values, self.values[1:], self.times, self.times[1:], strict=False)]
+        return min([0.0, *slopes]) if slopes else 0.0
+
+
+@dataclass(frozen=True)
+class SinusoidRamp(Signal):
+    """``d0 + speed·t + amplitude·sin(omega·t)``; monotone iff speed ≥ |amplitude·omega|."""
+
+    d0: float
+    speed: float
+    amplitude: float
+    omega: float
+    kind: str = field(default="sinusoid", init=False)
+
+    def value(self, t: float) -> float:
+        """Return the ramp plus sinusoid."""
+        return self.d0 + self.speed * t + self.amplitude * math.sin(self.omega * t)
+
+    def rate(self, t: float) -> float:
+        """Return speed + amplitude·omega·cos(omega·t)."""
+        return self.speed + self.amplitude * self.omega * math.cos(self.omega * t)
+
+    def min_rate(self, t_end: float) -> float:
+        """Exact minimum over [0, t_end]."""
+        if abs(self.omega) * t_end >= math.pi:
+            return self.speed - abs(self.amplitude * self.omega)
+        return super().min_rate(t_end)
+
+
+@dataclass(frozen=True)
+class SinusoidSum(Signal):
+    """``offset + Σ aᵢ cos(ωᵢ t + φᵢ)`` (e.g. the LMI example's 0.5 + cos 6t)."""
+
+    offset: float
+    amplitudes: tuple[float, ...] = ()
+    omegas: tuple[float, ...] = ()
+    phases: tuple[float, ...] = ()
+    kind: str = field(default="sinusoid_sum", init=False)
+
+    def __post_init__(self) -> None:
+        n = len(self.amplitudes)
+        if len(self.omegas) != n or (self.phases and len(self.phases) != n):
+            raise ProblemError("sinusoid_sum needs equally many amplitudes, omegas (and phases)")
+
+    def _phase(self, i: int) -> float:
+        return self.phases[i] if self.phases else 0.0
+
+    def value(self, t: float) -> float:
+        """Return the sum."""
+        return self.offset + sum(a * math.cos(w * t + self._phase(i)) for i, (a, w) in
+                                 enumerate(zip(self.amplitudes, self.omegas, strict=True)))
+
+    def rate(self, t: float) -> float:
+        """Return the derivative of the sum."""
+        return -sum(a * w * math.sin(w * t + self._phase(i)) for i, (a, w) in
+                    enumerate(zip(self.amplitudes, self.omegas, strict=True)))
+
+
+@dataclass(frozen=True)
+class PiecewiseConstant(Signal):
+    """``values[i]`` on [times[i], times[i+1]); ``values[0]`` before times[0]."""
+
+    times: tuple[float, ...]
+    values: tuple[float, ...]
+    kind: str = field(default="piecewise_constant", init=False)
+
+    def __post_init__(self) -> None:
+        if len(self.times) != len(self.values) or len(self.times) < 1:
+            raise ProblemError("piecewise_constant needs equally many (≥ 1) times and values")
+        if any(b <= a for a, b in zip(self.times, self.times[1:], strict=False)):
+            raise ProblemError("piecewise_constant times must increase strictly")
+
+    def value(self, t: float) -> float:
+        """Return the value of the interval containing t."""
+        i = bisect.bisect_right(self.times, t) - 1
+        return self.values[max(i, 0)]
+
+    def rate(self, t: float) -> float:
+        """Return 0 (a reference input needs no derivative)."""
+        return 0.0
+
+
+@dataclass(frozen=True)
+class Minimum(Signal):
+    """``min(a(t), b(t))`` of two signals, e.g. the sudden stop d = min(2 + t, 10)."""
+
+    a: Signal
+    b: Signal
+    kind: str = field(default="min", init=False)
+
+    def value(self, t: float) -> float:
+        """Return the smaller value."""
+        return min(self.a.value(t), self.b.value(t))
+
+    def rate(self, t: float) -> float:
+        """Rate of the smaller signal (right derivative at the switch)."""
+        va, vb = self.a.value(t), self.b.value(t)
+        if va < vb:
+            return self.a.rate(t)
+        if vb < va:
+            return self.b.rate(t)
+        return min(self.a.rate(t), self.b.rate(t))
+
+
+def leader_is_monotone(signal: Signal, t_end: float) -> bool:
+    """Whether a leader profile never moves backwards on [0, t_end] (ḋ ≥ 0)."""
+    return signal.min_rate(t_end) >= 0.0
+
+
+def piecewise_linear(times: Sequence[float], values: Sequence[float]) -> PiecewiseLinear:
+    """Convenience constructor taking any sequences."""
+    return PiecewiseLinear(tuple(float(t) for t in times), tuple(float(v) for v in values))
