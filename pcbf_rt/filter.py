@@ -48,7 +48,7 @@ class SafetyFilter:
         infeasible: str | InfeasiblePolicy = InfeasiblePolicy.SLACK,
         solver_options: SolverOptions | None = None,
         guard: bool = True,
-        max_refine_rounds: int = 0,
+        max_refine_rounds: int | None = None,
     ) -> None:
         """Compile ``problem`` and set the backend up once.
 
@@ -62,7 +62,8 @@ class SafetyFilter:
             solver_options: Shared tolerance / iteration / time budget.
             guard: Keep every parameter constraint ≥ 0 at every sample by backtracking the
                 k-step (design §5).
-            max_refine_rounds: Upper bound on re-solves requested by blocks' ``refine``.
+            max_refine_rounds: Upper bound on re-solves requested by blocks' ``refine`` per
+                step; by default the sum of the blocks' ``refine_rounds``.
 
         Raises:
             ProblemError: For invalid dt or policy.
@@ -87,8 +88,18 @@ class SafetyFilter:
         self.qp = CompiledQP(self.layout, blocks, problem.W, problem.mu, problem.V)
         self._guarded = [b for b in blocks if type(b).guard_margin is not RowBlock.guard_margin]
         self._refining = [b for b in blocks if type(b).refine is not RowBlock.refine]
+        self._reporting = [b for b in blocks if b.report_names]
+        self.report_names: tuple[str, ...] = tuple(n for b in self._reporting
+                                                   for n in b.report_names)
+        self._report_views: list[FloatArray] = []
+        self._reports = np.zeros(len(self.report_names))
+        off = 0
+        for b in self._reporting:
+            self._report_views.append(self._reports[off:off + len(b.report_names)])
+            off += len(b.report_names)
         self.guard = guard
-        self.max_refine_rounds = max_refine_rounds
+        self.max_refine_rounds = (sum(b.refine_rounds for b in blocks)
+                                  if max_refine_rounds is None else max_refine_rounds)
         self.backend_name = backend
         self.backend: Backend = make_backend(backend, solver_options)
         self.backend.setup(self.qp)
@@ -217,6 +228,10 @@ class SafetyFilter:
         solve_time = time.perf_counter() - t0
 
         m = self.layout.n_u
+        if self._reporting:
+            np.copyto(ctx.z, z)
+            for block, view in zip(self._reporting, self._report_views, strict=True):
+                block.report(view)
         kdot = z[m:]
         scale = self._advance_k(kdot, tf)
         record = StepRecord(
@@ -224,7 +239,8 @@ class SafetyFilter:
             status=status, qp_status=qp_status, h=float(self.barrier.values.min()),
             pieces=self.barrier.values.copy(), imposed=self.barrier.imposed.copy(),
             rho=self.rho_rows.values.copy(), slack=slack, iterations=iterations, solves=solves,
-            solve_time=solve_time, guard_scale=scale, error=error)
+            solve_time=solve_time, guard_scale=scale, error=error,
+            reports=self._reports.copy())
         self._k[:] = self._k_next
         self._t_last = tf
         self.last = record

@@ -51,6 +51,8 @@ class StepRecord:
         solve_time: Wall time inside the solver backend(s) in [s].
         guard_scale: Fraction of the k-step kept by the sample-exact guard (1 = untouched).
         error: Solver error text of a failed main solve ('' otherwise).
+        reports: Numbers reported by row blocks (e.g. LMI eigenvalues), named by
+            ``SafetyFilter.report_names``, shape (n_reports,).
     """
 
     t: float
@@ -70,3 +72,4 @@ class StepRecord:
     solve_time: float
     guard_scale: float
     error: str
+    reports: FloatArray

@@ -40,11 +40,14 @@ class Trajectory:
         solve_us: Solver wall time per step in [µs] (NaN in the last row).
         slack: Slack used per step (0 unless relaxed).
         guard_scale: Fraction of the k-step kept by the guard.
+        reports: Numbers reported by row blocks (LMI eigenvalues, …), shape (N+1, n_reports)
+            (NaN in the last row).
         state_names: Names of x's columns.
         param_names: Names of k's columns.
         input_names: Names of u's columns.
         piece_names: Names of the barrier pieces.
         rho_names: Names of the parameter constraints.
+        report_names: Names of the report columns.
     """
 
     t: FloatArray
@@ -60,11 +63,13 @@ class Trajectory:
     solve_us: FloatArray
     slack: FloatArray
     guard_scale: FloatArray
+    reports: FloatArray
     state_names: tuple[str, ...]
     param_names: tuple[str, ...]
     input_names: tuple[str, ...]
     piece_names: tuple[str, ...]
     rho_names: tuple[str, ...]
+    report_names: tuple[str, ...]
 
     @property
     def steps(self) -> int:
@@ -134,11 +139,13 @@ def simulate(
         u_ref=np.full((N, m), nan), u=np.full((N, m), nan), kdot=np.full((N, n_kd), nan),
         pieces=np.full((N, J), nan), h=np.full(N, nan), rho=np.full((N, I), nan),
         status=[""] * N, solve_us=np.full(N, nan), slack=np.zeros(N), guard_scale=np.ones(N),
+        reports=np.full((N, len(flt.report_names)), nan),
         state_names=tuple(problem.state_names or ()),
         param_names=tuple(problem.param_names or ()),
         input_names=tuple(problem.input_names or ()),
         piece_names=tuple(p.name for p in problem.barrier),
-        rho_names=tuple(c.name for c in problem.rho))
+        rho_names=tuple(c.name for c in problem.rho),
+        report_names=flt.report_names)
     x = np.array(x0, dtype=np.float64).reshape(n)
     for i in range(steps):
         t = float(traj.t[i])
@@ -158,6 +165,7 @@ def simulate(
         traj.solve_us[i] = rec.solve_time * 1e6
         traj.slack[i] = rec.slack
         traj.guard_scale[i] = rec.guard_scale
+        traj.reports[i] = rec.reports
         x = rk4_step(plant, t, x, u, dt)
         if progress is not None:
             progress(i + 1, steps)

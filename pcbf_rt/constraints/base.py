@@ -80,6 +80,10 @@ class RowBlock(ABC):
     n_rows: int
     soft: bool = False
     """Whether the infeasibility slack (design §6) may relax these rows."""
+    refine_rounds: int = 0
+    """Most re-solves this block's :meth:`refine` may request per step."""
+    report_names: tuple[str, ...] = ()
+    """Names of the numbers :meth:`report` writes (e.g. ``"R1.lambda_min"``); CSV columns."""
 
     A: FloatArray
     lo: FloatArray
@@ -129,6 +133,15 @@ class RowBlock(ABC):
             True if rows changed and the QP must be solved again.
         """
         return False
+
+    def report(self, out: FloatArray) -> None:
+        """Write this step's diagnostic numbers (one per ``report_names``) into ``out``.
+
+        Called once per filter step after the final solve; ``ctx.z`` is the chosen solution.
+
+        Args:
+            out: Output, shape (len(report_names),).
+        """
 
     def guard_margin(self, k: FloatArray, t: float) -> float:
         """Smallest constraint value at a candidate parameter, for the sample-exact guard.
