@@ -30,6 +30,13 @@ p0 + ½v0² moves exactly linearly: (p0 + ½v0²)⁺ = p0 + ½v0² + dt·(a + v0
   −½dt·b² (from ½v0²) is removed by the parameter space's retraction (below), so the row
   D − a − v0·b ≥ −α_ρ(ρ1) is exact.
 * ρ2, ρ3 (exact, linear).
+* An implied *aggregate cut*: the h0 row plus the ρ1 row cancels k̇ (their k-coefficients are
+  (1, v0) and (−1, −v0)) and leaves −c·u ≥ lo_h0 + lo_ρ1 with c = v + dt + ½dt(u_lo + u_hi) > 0.
+  It is redundant (it never changes the feasible set or the solution) but states explicitly
+  the bound on u that the two rows imply. Near a stop those two rows meet at an angle of order
+  c, and without the explicit bound OSQP's ADMM hit its iteration limit on a third of the
+  steps (dt = 0.01) and on 7 % of them at dt = 0.001 whatever its settings; with it OSQP
+  needs ≤ 125 iterations and matches the exact solution to 1e-8 (measured).
 
 Why the QP is then feasible at every step (induction). Suppose h̃0, h2, v, ρ1..3 ≥ 0 at a sample
 and the h1 row is imposed only when v ≤ h0. Then z = (u_lo, k̇ = 0) satisfies every row:
@@ -49,7 +56,7 @@ import numpy as np
 
 from pcbf_rt.classk import ClassKFunction, Linear
 from pcbf_rt.constraints.barrier import BarrierPiece, MinBarrier
-from pcbf_rt.constraints.base import INF, FloatArray, StepContext
+from pcbf_rt.constraints.base import INF, BoolArray, FloatArray, Layout, RowBlock, StepContext
 from pcbf_rt.constraints.inputs import InputPolytope
 from pcbf_rt.constraints.param import ParamConstraint
 from pcbf_rt.errors import ProblemError
@@ -73,12 +80,19 @@ class _Input:
 
 
 class StoppingPiece(BarrierPiece):
-    """h0 = (p0 − p) + ½(v0² − v²): the car can stop before p0 + ½v0² (eq. 12)."""
+    """h0 = (p0 − p) + ½(v0² − v²): the car can stop before p0 + ½v0² (eq. 12).
+
+    Attributes:
+        row_u: u-coefficient of the last filled row (read by :class:`StoppingCut`).
+        row_lo: Lower bound of the last filled row (−inf when not imposed).
+    """
 
     def __init__(self, box: _Input, speed: SpeedPiece) -> None:
         self.name = "h0"
         self.box = box
         self.speed = speed
+        self.row_u = 0.0
+        self.row_lo = -INF
 
     def value(self, x: FloatArray, k: FloatArray, t: float) -> float:
         """Return h0."""
@@ -98,6 +112,7 @@ class StoppingPiece(BarrierPiece):
         hi[0] = INF
         if not imposed:
             lo[0] = -INF
+            self.row_lo = -INF
             return
         alpha = group.alpha
         dt, v, v0 = ctx.dt, float(ctx.x[1]), float(ctx.k[1])
@@ -106,10 +121,10 @@ class StoppingPiece(BarrierPiece):
             u_lo = max(u_lo, -_alpha(alpha, v))
         u_hi = self.box.u_max
         row = A[0]
-        row[0] = -(v + dt + 0.5 * dt * (u_lo + u_hi))
+        self.row_u = row[0] = -(v + dt + 0.5 * dt * (u_lo + u_hi))
         row[1] = 1.0
         row[2] = v0
-        lo[0] = v - 0.5 * dt * u_lo * u_hi - _alpha(alpha, h - 0.5 * v * dt)
+        self.row_lo = lo[0] = v - 0.5 * dt * u_lo * u_hi - _alpha(alpha, h - 0.5 * v * dt)
 
 
 class SpeedPiece(BarrierPiece):
@@ -175,11 +190,16 @@ class BehindPiece(BarrierPiece):
 
 
 class LeaderConstraint(ParamConstraint):
-    """ρ1 = d(t) − (p0 + ½v0²) (eq. 13) with the step-average leader speed."""
+    """ρ1 = d(t) − (p0 + ½v0²) (eq. 13) with the step-average leader speed.
+
+    Attributes:
+        row_lo: Lower bound of the last filled row (read by :class:`StoppingCut`).
+    """
 
     def __init__(self, leader: Signal) -> None:
         self.name = "rho1"
         self.leader = leader
+        self.row_lo = -INF
 
     def value(self, k: FloatArray, t: float) -> float:
         """Return ρ1."""
@@ -200,8 +220,44 @@ class LeaderConstraint(ParamConstraint):
         step_speed = (self.leader.value(t + dt) - self.leader.value(t)) / dt
         A[0, 1] = -1.0
         A[0, 2] = -float(ctx.k[1])
-        lo[0] = -step_speed - _alpha(alpha, rho)
+        self.row_lo = lo[0] = -step_speed - _alpha(alpha, rho)
         hi[0] = INF
+
+
+class StoppingCut(RowBlock):
+    """The implied row (h0 row) + (ρ1 row): −u ≥ (lo_h0 + lo_ρ1)/c (module doc).
+
+    Filled after the barrier and ρ blocks, from the numbers they just wrote.
+    """
+
+    soft = True
+
+    def __init__(self, stopping: StoppingPiece, leader: LeaderConstraint) -> None:
+        self.name = "stopping_cut"
+        self.n_rows = 1
+        self.stopping = stopping
+        self.leader = leader
+
+    def pattern(self, layout: Layout) -> BoolArray:
+        """The cut touches only u."""
+        mask = np.zeros((1, layout.n_z), dtype=bool)
+        mask[0, 0] = True
+        return mask
+
+    def bind(self, A: FloatArray, lo: FloatArray, hi: FloatArray) -> None:
+        """Bind and write the constant coefficient."""
+        super().bind(A, lo, hi)
+        A[0, 0] = -1.0
+        hi[0] = INF
+
+    def fill(self, ctx: StepContext) -> None:
+        """Refresh the bound; −inf when h0 is not imposed or c ≤ 0 (outside the safe set)."""
+        c = -self.stopping.row_u
+        lo_h0 = self.stopping.row_lo
+        if lo_h0 == -INF or not c > 0.0:
+            self.lo[0] = -INF
+        else:
+            self.lo[0] = (lo_h0 + self.leader.row_lo) / c
 
 
 class AccParameters:
@@ -292,12 +348,15 @@ def make_problem(
         raise ProblemError("u_max and v_max must be > 0")
     box = _Input(-u_max, u_max)
     speed = SpeedPiece()
-    pieces = [StoppingPiece(box, speed), speed, BehindPiece()]
-    rho = [LeaderConstraint(leader), LinearParam("rho2", 0.0, (0.0, 1.0)),
+    stopping = StoppingPiece(box, speed)
+    pieces = [stopping, speed, BehindPiece()]
+    leader_rho = LeaderConstraint(leader)
+    rho = [leader_rho, LinearParam("rho2", 0.0, (0.0, 1.0)),
            LinearParam("rho3", v_max, (0.0, -1.0))]
     return Problem(
         f=lambda x: _A @ x, g=lambda x: _B, n_x=2,
         inputs=InputPolytope.box(-u_max, u_max), params=AccParameters(), barrier=pieces, rho=rho,
+        blocks=[StoppingCut(stopping, leader_rho)],
         mu=mu, alpha=gamma_h, alpha_rho=gamma_rho, k0=k0,
         state_names=("p", "v"), input_names=("u",), param_names=("p0", "v0"), name="acc")
 
