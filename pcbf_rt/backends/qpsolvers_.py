@@ -6,6 +6,8 @@ warm start. Two-sided rows are split into one-sided ones, infinite sides dropped
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import qpsolvers
 
@@ -36,8 +38,12 @@ class QpsolversBackend(Backend):
         G = np.vstack([qp.A[up], -qp.A[dn]])
         h = np.concatenate([qp.hi[up], -qp.lo[dn]])
         problem = qpsolvers.Problem(qp.P, qp.q, G, h)
-        sol = qpsolvers.solve_problem(problem, solver=self.solver_name,
-                                      **_tolerances(self.solver_name, self.options.eps))
+        with warnings.catch_warnings():
+            # qpsolvers warns on every call (dense→sparse conversions, OSQP's raise_error
+            # default, solver statuses); the outcome is reported through the status instead
+            warnings.simplefilter("ignore")
+            sol = qpsolvers.solve_problem(problem, solver=self.solver_name,
+                                          **_tolerances(self.solver_name, self.options.eps))
         if not sol.found or sol.x is None:
             return QpStatus.INFEASIBLE
         self.z[:] = sol.x
@@ -54,5 +60,6 @@ def _tolerances(solver: str, eps: float) -> dict[str, float]:
         "osqp": {"eps_abs": eps, "eps_rel": eps, "polishing": True},
         "proxqp": {"eps_abs": eps, "eps_rel": 0.0},
         "piqp": {"eps_abs": eps, "eps_rel": 1e-12},
-        "clarabel": {"tol_gap_abs": eps, "tol_gap_rel": eps, "tol_feas": eps},
+        # interior point: the gap tolerances decide how close u gets to an active bound
+        "clarabel": {"tol_gap_abs": 1e-3 * eps, "tol_gap_rel": 1e-3 * eps, "tol_feas": eps},
     }.get(solver, {})  # type: ignore[return-value]

@@ -1,0 +1,95 @@
+"""Every backend gives the exact solution (independent active-set reference) at every step.
+
+The reference (tests/reference_qp.py) verifies the KKT conditions of each step's QP in its own
+linear algebra; the QP being strictly convex, that point is the unique solution.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import BACKENDS
+from reference_qp import solve_reference_near
+
+from pcbf_rt import BackendError, SafetyFilter, SolverOptions
+from pcbf_rt.backends import QpStatus, make_backend
+from pcbf_rt.compiler import CompiledQP
+from pcbf_rt.constraints.base import Layout
+from pcbf_rt.constraints.inputs import InputPolytope, InputRows
+from pcbf_rt.models import acc
+from pcbf_rt.stepper import rk4_step
+
+# 1e-5 is the issue's agreement target for every backend. PIQP (interior point) stops short of
+# a bound that u_ref sits on exactly; with the duality-gap check its worst measured gap on
+# these replays is below 1e-6, so it meets the same target.
+AGREE = 1e-5
+
+
+@pytest.mark.parametrize(("dt", "stride"), [(0.01, 1), (0.001, 5)])
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("scenario", sorted(acc.SCENARIOS))
+def test_backend_matches_exact_reference(scenario: str, backend: str, dt: float,
+                                         stride: int) -> None:
+    sc = acc.SCENARIOS[scenario]
+    problem = acc.make_problem(sc.leader)
+    flt = SafetyFilter(problem, backend=backend, dt=dt)
+    x = np.array(sc.x0)
+    worst = 0.0
+    for i in range(round(sc.horizon / dt)):
+        t = i * dt
+        u = flt(x, [1.0], t)
+        if i % stride == 0:
+            qp = flt.qp
+            z = solve_reference_near(qp.P, qp.q, qp.A, qp.lo, qp.hi, flt.backend.z)
+            worst = max(worst, abs(float(z[0] - u[0])))
+        x = rk4_step(lambda t, x, u: problem.xdot(x, u), t, x, u, dt)
+    assert worst <= AGREE, worst
+
+
+def _tiny_qp(lo_u: float, hi_u: float) -> CompiledQP:
+    layout = Layout(n_x=1, n_u=1, n_k=1, n_kd=1)
+    rows = InputRows(InputPolytope(np.array([[1.0], [1.0]]), np.array([lo_u, -np.inf]),
+                                   np.array([np.inf, hi_u])))
+    qp = CompiledQP(layout, [rows], np.eye(1), 1.0, np.eye(1))
+    qp.set_reference(np.array([0.3]))
+    return qp
+
+
+@pytest.mark.parametrize("backend", [*BACKENDS, "qpsolvers:quadprog", "qpsolvers:clarabel"])
+def test_status_mapping(backend: str) -> None:
+    feasible = _tiny_qp(-1.0, 1.0)
+    be = make_backend(backend)
+    be.setup(feasible)
+    assert be.solve() is QpStatus.SOLVED
+    assert be.z[0] == pytest.approx(0.3, abs=1e-6)
+    infeasible = _tiny_qp(1.0, -1.0)  # u ≥ 1 and u ≤ −1
+    be = make_backend(backend, SolverOptions(max_iter=200))
+    be.setup(infeasible)
+    status = be.solve()
+    assert status is not QpStatus.SOLVED
+    assert status in (QpStatus.INFEASIBLE, QpStatus.MAX_ITER, QpStatus.ERROR)
+
+
+def test_unknown_backend_lists_the_allowed_names() -> None:
+    with pytest.raises(BackendError, match=r"'gurobi'.*daqp, osqp, proxsuite, piqp"):
+        make_backend("gurobi")
+    with pytest.raises(BackendError, match="not available"):
+        make_backend("qpsolvers:nonexistent")
+
+
+@pytest.mark.parametrize("name", ["quadprog", "clarabel", "osqp"])
+def test_qpsolvers_backend_matches_daqp(name: str) -> None:
+    sc = acc.SCENARIOS["sudden_stop"]
+    problem = acc.make_problem(sc.leader)
+    ref = SafetyFilter(problem, backend="daqp", dt=0.01)
+    gen = SafetyFilter(acc.make_problem(sc.leader), backend=f"qpsolvers:{name}", dt=0.01)
+    x = np.array(sc.x0)
+    for i in range(0, 1500):
+        t = i * 0.01
+        u_ref = ref(x, [1.0], t)
+        if i % 25 == 0:
+            gen.reset(ref.last.k)
+            u_gen = gen(x, [1.0], t)
+            # clarabel/osqp through qpsolvers run from scratch at default-ish accuracy
+            assert abs(u_gen[0] - u_ref[0]) <= 1e-5, (i, u_gen, u_ref)
+        x = rk4_step(lambda t, x, u: problem.xdot(x, u), t, x, u_ref, 0.01)
