@@ -49,6 +49,7 @@ class SafetyFilter:
         solver_options: SolverOptions | None = None,
         guard: bool = True,
         max_refine_rounds: int | None = None,
+        fallback_backend: str = "daqp",
     ) -> None:
         """Compile ``problem`` and set the backend up once.
 
@@ -64,6 +65,11 @@ class SafetyFilter:
                 k-step (design §5).
             max_refine_rounds: Upper bound on re-solves requested by blocks' ``refine`` per
                 step; by default the sum of the blocks' ``refine_rounds``.
+            fallback_backend: Solver of the slack relaxation on failed steps. DAQP by default
+                whatever the main backend: a failure is not retried with the solver that just
+                failed, and on this degenerate QP (many slacks at their bound, a large linear
+                penalty) OSQP and ProxSuite were measured failing cold on 4 % and 3 % of the
+                steps of a replay, DAQP and PIQP on none.
 
         Raises:
             ProblemError: For invalid dt or policy.
@@ -101,6 +107,8 @@ class SafetyFilter:
         self.max_refine_rounds = (sum(b.refine_rounds for b in blocks)
                                   if max_refine_rounds is None else max_refine_rounds)
         self.backend_name = backend
+        self.fallback_backend = fallback_backend
+        make_backend(fallback_backend)  # fail at compile time on an unknown name
         self.backend: Backend = make_backend(backend, solver_options)
         self.backend.setup(self.qp)
         self._slack_qp = SlackQP(self.qp)
@@ -249,12 +257,14 @@ class SafetyFilter:
     def _relaxed_solve(self, t: float, qp_status: QpStatus,
                        error: str) -> tuple[FloatArray, float, int]:
         """Solve the exact-penalty slack QP (design §6)."""
+        self._slack_qp.sync()
         if self._slack_backend is None:
-            self._slack_qp.sync()
-            self._slack_backend = make_backend(self.backend_name, self._solver_options)
+            self._slack_backend = make_backend(self.fallback_backend, self._solver_options)
             self._slack_backend.setup(self._slack_qp)
         else:
-            self._slack_qp.sync()
+            # always cold: relaxed steps are rare and far apart, and a warm-started DAQP was
+            # measured returning wrong points on this degenerate QP (0.6 % of solves)
+            self._slack_backend.reset_warm_start()
         sb = self._slack_backend
         st = sb.solve()
         if st is not QpStatus.SOLVED:

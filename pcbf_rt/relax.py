@@ -6,10 +6,13 @@ The relaxed QP adds one slack s_i ≥ 0 per soft row (barrier and parameter rows
                                                        input rows unchanged, s ≥ 0.
 
 For w larger than the largest multiplier of the soft rows the penalty is exact: the relaxed
-solution has s = 0 and equals the PCBF-QP solution whenever the PCBF-QP is feasible (the small
-ε > 0 keeps the Hessian positive definite for DAQP and does not change exactness, since the
-optimality condition for s_i = 0 is λ_i ≤ w). It is compiled once, next to the main QP, and only
-solved on steps where the main QP fails.
+solution has s = 0 and equals the PCBF-QP solution whenever the PCBF-QP is feasible. The
+quadratic term keeps the Hessian positive definite (DAQP needs it) without affecting exactness,
+because ∂(½ε s²)/∂s = 0 at s = 0: the optimality condition for s_i = 0 is λ_i ≤ w whatever ε.
+So ε = 1 keeps the QP well scaled (a first version with ε = 1e-6, w = 1e6 made every backend
+fail on it). Multipliers of the adaptive-cruise rows reach ≈ 4/dt near a stop (the h0/ρ1
+rows meet at an angle ≈ dt), so w = 1e5 covers dt ≥ 1e-4. It is compiled once, next to the
+main QP, and only solved (cold) on steps where the main QP fails.
 """
 
 from __future__ import annotations
@@ -19,8 +22,8 @@ import numpy as np
 from pcbf_rt.compiler import CompiledQP, QpData
 from pcbf_rt.constraints.base import FloatArray
 
-DEFAULT_WEIGHT = 1e6
-_EPS = 1e-6
+DEFAULT_WEIGHT = 1e5
+_EPS = 1.0
 
 
 class SlackQP(QpData):

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pcbf_rt.compiler import CompiledQP
+from pcbf_rt.compiler import QpData
 from pcbf_rt.constraints.base import FloatArray
 from pcbf_rt.errors import BackendError, SolverError
 
@@ -41,12 +41,17 @@ class SolverOptions:
         max_iter: Iteration budget per solve (the deadline in iterations).
         time_limit: Wall-clock budget per solve in [s]; 0 means none (used where supported).
         quiet: Silence text that solvers print from C/C++ (OSQP to stdout, PIQP to stderr).
+        verify_tol: A "solved" answer is accepted only if it satisfies every row to
+            verify_tol·(1 + |bound|); otherwise the solve counts as failed (status ERROR).
+            DAQP warm-started on the degenerate slack QP was seen returning a point 0.014
+            outside a row while reporting success. ``0`` disables the check (≈ 1.5 µs).
     """
 
     eps: float = 1e-9
     max_iter: int = 4000
     time_limit: float = 0.0
     quiet: bool = True
+    verify_tol: float = 1e-6
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.eps) and self.eps > 0):
@@ -76,9 +81,9 @@ class Backend(ABC):
         self.iterations = 0
         self.error = ""
         self.z: FloatArray = np.zeros(0)
-        self.qp: CompiledQP | None = None
+        self.qp: QpData | None = None
 
-    def setup(self, qp: CompiledQP) -> None:
+    def setup(self, qp: QpData) -> None:
         """Set the solver up once for ``qp``'s dimensions and pattern.
 
         Args:
@@ -89,6 +94,9 @@ class Backend(ABC):
         """
         self.qp = qp
         self.z = np.zeros(qp.n_z)
+        self._Az = np.zeros(qp.n_rows)
+        self._gap = np.zeros(qp.n_rows)
+        self._scale = np.zeros(qp.n_rows)
         try:
             self._setup(qp)
         except Exception as exc:  # solver packages raise assorted types
@@ -107,9 +115,12 @@ class Backend(ABC):
             status = QpStatus.ERROR
         else:
             self.error = ""
-            if status is QpStatus.SOLVED and not math.isfinite(float(self.z.sum())):
-                self.error = "solver returned a non-finite solution"
-                status = QpStatus.ERROR
+            if status is QpStatus.SOLVED:
+                if not math.isfinite(float(self.z.sum())):
+                    self.error = "solver returned a non-finite solution"
+                    status = QpStatus.ERROR
+                elif self.options.verify_tol > 0:
+                    status = self._verify()
         if status is not QpStatus.SOLVED:
             try:
                 self.reset_warm_start()
@@ -117,8 +128,25 @@ class Backend(ABC):
                 self.error += f"; reset failed: {exc}"
         return status
 
+    def _verify(self) -> QpStatus:
+        """Check lo ≤ A z ≤ hi to the verification tolerance."""
+        qp = self.qp
+        assert qp is not None
+        Az, gap, scale = self._Az, self._gap, self._scale
+        np.dot(qp.A, self.z, out=Az)
+        np.subtract(qp.lo, Az, out=gap)
+        np.subtract(Az, qp.hi, out=scale)
+        np.maximum(gap, scale, out=gap)
+        worst = int(np.argmax(gap))
+        bound = qp.lo[worst] if Az[worst] < qp.lo[worst] else qp.hi[worst]
+        if gap[worst] > self.options.verify_tol * (1.0 + abs(bound)):
+            self.error = (f"solution violates row {worst} ({qp.owner_of_row(worst)}) by "
+                          f"{gap[worst]:.3g}")
+            return QpStatus.ERROR
+        return QpStatus.SOLVED
+
     @abstractmethod
-    def _setup(self, qp: CompiledQP) -> None:
+    def _setup(self, qp: QpData) -> None:
         """Solver-specific setup."""
 
     @abstractmethod

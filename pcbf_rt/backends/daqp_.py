@@ -10,7 +10,7 @@ import daqp
 import numpy as np
 
 from pcbf_rt.backends.base import Backend, QpStatus
-from pcbf_rt.compiler import CompiledQP
+from pcbf_rt.compiler import QpData
 
 # DAQP exit flags (daqp/include/constants.h).
 _STATUS = {1: QpStatus.SOLVED, 2: QpStatus.SOLVED, -1: QpStatus.INFEASIBLE,
@@ -23,11 +23,11 @@ class DaqpBackend(Backend):
 
     name = "daqp"
 
-    def _setup(self, qp: CompiledQP) -> None:
+    def _setup(self, qp: QpData) -> None:
         self._sense = np.zeros(qp.n_rows, dtype=np.int32)
         self._new_model(qp)
 
-    def _new_model(self, qp: CompiledQP) -> None:
+    def _new_model(self, qp: QpData) -> None:
         model = daqp.Model()
         flag, _ = model.setup(qp.P, qp.q, qp.A, qp.hi, qp.lo, self._sense)
         if flag < 0:

@@ -25,7 +25,7 @@ import scipy.sparse as sp
 
 from pcbf_rt.backends._quiet import SilencedOutput
 from pcbf_rt.backends.base import Backend, QpStatus
-from pcbf_rt.compiler import CompiledQP
+from pcbf_rt.compiler import QpData
 
 _S = osqp.SolverStatus
 _STATUS = {
@@ -46,7 +46,7 @@ class OsqpBackend(Backend):
 
     name = "osqp"
 
-    def _setup(self, qp: CompiledQP) -> None:
+    def _setup(self, qp: QpData) -> None:
         self._quiet = SilencedOutput((1,), self.options.quiet)
         self._Ax = np.zeros(qp.csc_gather.size)
         qp.csc_data(self._Ax)

@@ -16,7 +16,7 @@ import piqp
 
 from pcbf_rt.backends._quiet import SilencedOutput
 from pcbf_rt.backends.base import Backend, QpStatus
-from pcbf_rt.compiler import CompiledQP
+from pcbf_rt.compiler import QpData
 
 _STATUS = {
     piqp.PIQP_SOLVED: QpStatus.SOLVED,
@@ -34,7 +34,7 @@ class PiqpBackend(Backend):
 
     name = "piqp"
 
-    def _setup(self, qp: CompiledQP) -> None:
+    def _setup(self, qp: QpData) -> None:
         self._quiet = SilencedOutput((1, 2), self.options.quiet)
         self._G = np.asfortranarray(qp.A)
         solver = piqp.DenseSolver()

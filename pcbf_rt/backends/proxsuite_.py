@@ -10,7 +10,7 @@ from __future__ import annotations
 import proxsuite
 
 from pcbf_rt.backends.base import Backend, QpStatus
-from pcbf_rt.compiler import CompiledQP
+from pcbf_rt.compiler import QpData
 
 _P = proxsuite.proxqp
 _STATUS = {
@@ -28,7 +28,7 @@ class ProxsuiteBackend(Backend):
 
     name = "proxsuite"
 
-    def _setup(self, qp: CompiledQP) -> None:
+    def _setup(self, qp: QpData) -> None:
         solver = _P.dense.QP(qp.n_z, 0, qp.n_rows)
         s = solver.settings
         s.eps_abs = self.options.eps

@@ -12,7 +12,7 @@ import numpy as np
 import qpsolvers
 
 from pcbf_rt.backends.base import Backend, QpStatus
-from pcbf_rt.compiler import CompiledQP
+from pcbf_rt.compiler import QpData
 from pcbf_rt.errors import BackendError
 
 
@@ -27,7 +27,7 @@ class QpsolversBackend(Backend):
         self.solver_name = solver_name
         self.name = f"qpsolvers:{solver_name}"
 
-    def _setup(self, qp: CompiledQP) -> None:
+    def _setup(self, qp: QpData) -> None:
         pass
 
     def _solve(self) -> QpStatus:

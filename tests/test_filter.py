@@ -1,0 +1,224 @@
+"""SafetyFilter: the step record, bad inputs, user-function failures, policies, guard, reset."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import BACKENDS
+
+from pcbf_rt import (
+    InfeasibleError,
+    InputError,
+    InputPolytope,
+    ModelError,
+    Problem,
+    ProblemError,
+    SafetyFilter,
+    ScalarParamConstraint,
+    SmoothPiece,
+    StepStatus,
+    simulate,
+)
+from pcbf_rt.backends import QpStatus
+from pcbf_rt.models import acc
+from pcbf_rt.stepper import rk4_step
+
+
+def _acc_filter(backend: str = "daqp") -> SafetyFilter:
+    return SafetyFilter(acc.make_problem(acc.SCENARIOS["sudden_stop"].leader), backend=backend,
+                        dt=0.01)
+
+
+def _drive(flt: SafetyFilter, x: np.ndarray, start: int, steps: int) -> tuple[np.ndarray, list]:
+    out = []
+    for i in range(start, start + steps):
+        t = i * 0.01
+        u = flt(x, [1.0], t)
+        out.append((u.copy(), flt.last.iterations, flt.last.k.copy()))
+        x = rk4_step(lambda t, x, u: flt.problem.xdot(x, u), t, x, u, 0.01)
+    return x, out
+
+
+def test_step_record_contents() -> None:
+    flt = _acc_filter()
+    u = flt([0.0, 0.0], [1.0], 0.0)
+    rec = flt.last
+    assert rec is not None and np.array_equal(rec.u, u)
+    assert rec.status is StepStatus.OPTIMAL and rec.qp_status is QpStatus.SOLVED
+    assert rec.pieces.shape == (3,) and rec.rho.shape == (3,)
+    assert rec.h == pytest.approx(min(0.25, 0.0, 0.25))
+    assert list(rec.imposed) == [True, True, True]  # h1 = 0 is the smallest piece at t = 0
+    # ρ1 = d(0) − (p0 + ½v0²) = 2 − (−0.25 + 0.5), ρ2 = v0, ρ3 = 4 − v0
+    assert rec.rho.tolist() == [1.75, 1.0, 3.0]
+    assert rec.kdot.shape == (2,) and rec.iterations >= 1 and rec.solves == 1
+    assert rec.solve_time > 0.0 and rec.guard_scale == 1.0 and rec.slack == 0.0
+    k_next = np.empty(2)
+    flt.problem.space.retract(rec.k, 0.01 * rec.kdot, k_next)
+    assert np.array_equal(flt.k, rec.k_next) and np.allclose(k_next, rec.k_next)
+
+
+BAD_CALLS = [
+    ("x", lambda flt, x, t: flt([np.nan, 0.0], [1.0], t)),
+    ("x", lambda flt, x, t: flt([np.inf, 0.0], [1.0], t)),
+    ("x", lambda flt, x, t: flt([0.0, 0.0, 0.0], [1.0], t)),
+    ("x", lambda flt, x, t: flt("state", [1.0], t)),
+    ("u_ref", lambda flt, x, t: flt(x, [np.nan], t)),
+    ("u_ref", lambda flt, x, t: flt(x, [-np.inf], t)),
+    ("u_ref", lambda flt, x, t: flt(x, [1.0, 2.0], t)),
+    ("t", lambda flt, x, t: flt(x, [1.0], math.nan)),
+    ("t", lambda flt, x, t: flt(x, [1.0], t - 0.5)),
+    ("t", lambda flt, x, t: flt(x, [1.0], "now")),
+]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize(("argument", "call"), BAD_CALLS)
+def test_bad_input_raises_and_leaves_state_unchanged(backend: str, argument: str, call) -> None:
+    a, b = _acc_filter(backend), _acc_filter(backend)
+    x = np.array([0.0, 0.0])
+    xa, _ = _drive(a, x, 0, 300)
+    xb, _ = _drive(b, x, 0, 300)
+    k_before = a.k
+    with pytest.raises(InputError) as err:
+        call(a, xa, 300 * 0.01)
+    assert err.value.argument == argument and argument in str(err.value)
+    assert np.array_equal(a.k, k_before)
+    # identical continuation, iteration for iteration: k and the warm start were untouched
+    _, outa = _drive(a, xa, 300, 100)
+    _, outb = _drive(b, xb, 300, 100)
+    for (ua, ia, ka), (ub, ib, kb) in zip(outa, outb, strict=True):
+        assert np.array_equal(ua, ub) and ia == ib and np.array_equal(ka, kb)
+
+
+def _scalar_problem(value, grad_x=None, grad_k=None, *, alpha: float = 1.0) -> Problem:
+    """1-D integrator ẋ = u, |u| ≤ 1, with one user barrier piece and k ∈ R."""
+    piece = SmoothPiece("wall", value=value,
+                        grad_x=grad_x or (lambda x, k, t: np.array([-1.0])),
+                        grad_k=grad_k or (lambda x, k, t: np.array([1.0])))
+    rho = ScalarParamConstraint("k_max", value=lambda k, t: 2.0 - k[0],
+                                grad_k=lambda k, t: np.array([-1.0]))
+    return Problem(f=lambda x: np.zeros(1), g=lambda x: np.ones((1, 1)), n_x=1,
+                   inputs=InputPolytope.box(-1.0, 1.0), params=1, barrier=[piece], rho=[rho],
+                   mu=1.0, alpha=alpha, k0=[1.0])
+
+
+class Faulty:
+    """A user callable that misbehaves on chosen calls (fault injection, no solver mocked)."""
+
+    def __init__(self, good, bad_calls: set[int], fault: str) -> None:
+        self.good, self.bad_calls, self.fault, self.calls = good, bad_calls, fault, 0
+
+    def __call__(self, *args):
+        self.calls += 1
+        if self.calls in self.bad_calls:
+            if self.fault == "raise":
+                raise RuntimeError("sensor dropout")
+            if self.fault == "nan":
+                return np.nan
+            if self.fault == "shape":
+                return np.zeros(3)
+        return self.good(*args)
+
+
+@pytest.mark.parametrize("fault", ["raise", "nan", "shape"])
+@pytest.mark.parametrize("which", ["value", "grad_x"])
+def test_user_function_failure_names_the_constraint(fault: str, which: str) -> None:
+    good_value = lambda x, k, t: k[0] - x[0]  # noqa: E731
+    good_grad = lambda x, k, t: np.array([-1.0])  # noqa: E731
+    faulty = Faulty(good_value if which == "value" else good_grad, {4}, fault)
+    if which == "value":
+        problem = _scalar_problem(faulty)
+    else:
+        if fault == "nan":
+            faulty.good = good_grad
+            faulty.fault = "nan"
+        problem = _scalar_problem(good_value, grad_x=faulty)
+    flt = SafetyFilter(problem, dt=0.01)
+    ref = SafetyFilter(_scalar_problem(good_value), dt=0.01)
+    x = np.array([0.0])
+    for i in range(3):
+        flt(x, [1.0], i * 0.01)
+        ref(x, [1.0], i * 0.01)
+    k_before = flt.k
+    with pytest.raises(ModelError) as err:
+        flt(x, [1.0], 0.03)
+    assert err.value.constraint == "wall" and "wall" in str(err.value)
+    assert np.array_equal(flt.k, k_before)
+    for i in range(3, 10):  # the next good calls continue exactly as if nothing happened
+        assert np.array_equal(flt(x, [1.0], i * 0.01), ref(x, [1.0], i * 0.01))
+        assert np.array_equal(flt.k, ref.k)
+
+
+def test_dynamics_failure_is_named() -> None:
+    problem = _scalar_problem(lambda x, k, t: k[0] - x[0])
+    problem.f = lambda x: np.array([np.nan])
+    with pytest.raises(ModelError, match=r"dynamics\.f"):
+        SafetyFilter(problem, dt=0.01)([0.0], [0.0], 0.0)
+
+
+def test_infeasible_step_raise_policy_keeps_state() -> None:
+    # x = 2 is outside D_h = {x ≤ k} with k ≤ 2 pinned: with α = 10 the row needs u ≤ −10.
+    problem = _scalar_problem(lambda x, k, t: k[0] - x[0], alpha=10.0)
+    flt = SafetyFilter(problem, dt=0.01, infeasible="raise", k0=[2.0])
+    with pytest.raises(InfeasibleError, match="not solved"):
+        flt([3.0], [1.0], 0.0)
+    assert np.array_equal(flt.k, [2.0]) and flt.last is None
+
+
+def test_infeasible_step_slack_policy_reports_the_relaxation() -> None:
+    problem = _scalar_problem(lambda x, k, t: k[0] - x[0], alpha=10.0)
+    flt = SafetyFilter(problem, dt=0.01, k0=[2.0])
+    u = flt([3.0], [1.0], 0.0)
+    rec = flt.last
+    assert rec.status is StepStatus.RELAXED and rec.qp_status is not QpStatus.SOLVED
+    assert u[0] == pytest.approx(-1.0, abs=1e-7)  # the best it can do: brake fully
+    # the barrier row −u + k̇ ≥ 10 with u ≥ −1 and k̇ ≤ ρ-row bound 0: slack ≈ 9
+    assert rec.slack == pytest.approx(9.0, abs=1e-5)
+    assert rec.k_next[0] <= 2.0  # the parameter constraint k ≤ 2 still holds
+
+
+def test_unknown_policy_lists_allowed() -> None:
+    with pytest.raises(ProblemError, match="allowed: slack, raise"):
+        _acc_filter().__class__(acc.make_problem(acc.SCENARIOS["sudden_stop"].leader),
+                                infeasible="ignore")
+    with pytest.raises(ProblemError, match="dt"):
+        SafetyFilter(acc.make_problem(acc.SCENARIOS["sudden_stop"].leader), dt=0.0)
+
+
+def _guard_problem() -> Problem:
+    # ẋ = u, h = k − x (x must stay below k), ρ = 1 − k² (k ≤ 1), u_ref pushes x up.
+    piece = SmoothPiece("below", value=lambda x, k, t: k[0] - x[0],
+                        grad_x=lambda x, k, t: np.array([-1.0]),
+                        grad_k=lambda x, k, t: np.array([1.0]))
+    rho = ScalarParamConstraint("k_le_1", value=lambda k, t: 1.0 - k[0] ** 2,
+                                grad_k=lambda k, t: np.array([-2.0 * k[0]]))
+    return Problem(f=lambda x: np.zeros(1), g=lambda x: np.ones((1, 1)), n_x=1,
+                   inputs=InputPolytope.box(-1.0, 1.0), params=1, barrier=[piece], rho=[rho],
+                   mu=0.01, alpha=1.0, alpha_rho=10.0, k0=[0.5])
+
+
+@pytest.mark.parametrize("guard", [True, False])
+def test_sample_exact_guard_keeps_rho_nonnegative(guard: bool) -> None:
+    flt = SafetyFilter(_guard_problem(), dt=0.2, guard=guard)
+    traj = simulate(flt, [0.0], 6.0, lambda t: 1.0)
+    if guard:
+        assert traj.rho.min() >= 0.0
+        assert np.any(traj.guard_scale[:-1] < 1.0)  # it had to act
+    else:  # the Euler k-step alone crosses ρ = 0: the guard is what keeps it exact
+        assert traj.rho.min() < 0.0
+
+
+def test_reset_restores_initial_behaviour() -> None:
+    flt = _acc_filter()
+    x = np.array([0.0, 0.0])
+    _, first = _drive(flt, x, 0, 50)
+    with pytest.raises(InputError, match="k0"):
+        flt.reset([1.0, np.nan])
+    flt.reset()
+    _, again = _drive(flt, x, 0, 50)
+    for (ua, _, ka), (ub, _, kb) in zip(first, again, strict=True):
+        assert np.array_equal(ua, ub) and np.array_equal(ka, kb)
+    flt.reset([0.0, 2.0])
+    assert np.array_equal(flt.k, [0.0, 2.0])
