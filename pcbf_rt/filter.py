@@ -15,6 +15,7 @@ import numpy as np
 
 from pcbf_rt.backends.base import Backend, QpStatus, SolverOptions, make_backend
 from pcbf_rt.compiler import CompiledQP
+from pcbf_rt.constraints._checks import all_finite
 from pcbf_rt.constraints.barrier import MinBarrier
 from pcbf_rt.constraints.base import FloatArray, Layout, RowBlock, StepContext
 from pcbf_rt.constraints.inputs import InputRows
@@ -115,6 +116,7 @@ class SafetyFilter:
         self._slack_backend: Backend | None = None
         self._solver_options = solver_options
         self._ctx = StepContext(self.layout, self.dt)
+        self._retract = space.retract
         self._k = problem.check_k(problem.k0 if k0 is None else k0, "k0")
         self._k_next = np.zeros(space.dim)
         self._dk = np.zeros(space.tangent_dim)
@@ -160,7 +162,7 @@ class SafetyFilter:
                 arr = arr.reshape(size)
             else:
                 raise InputError(argument, f"must have shape ({size},), got {arr.shape}")
-        if not math.isfinite(float(arr.sum())) and not np.isfinite(arr).all():
+        if not all_finite(arr):
             raise InputError(argument, f"must be finite, got {arr.tolist()}")
         out[:] = arr
 
@@ -276,18 +278,21 @@ class SafetyFilter:
 
     def _advance_k(self, kdot: FloatArray, t: float) -> float:
         """k_next = retract(k, s·dt·k̇) with the largest s ∈ {1, ½, ¼, …, 0} keeping ρ ≥ 0."""
-        space = self.problem.space
+        retract = self._retract
         np.multiply(kdot, self.dt, out=self._dk)
-        space.retract(self._k, self._dk, self._k_next)
+        retract(self._k, self._dk, self._k_next)
         if not self.guard or not self._guarded:
             return 1.0
         t_next = t + self.dt
         scale = 1.0
         for _ in range(_GUARD_HALVINGS):
-            if all(b.guard_margin(self._k_next, t_next) >= 0.0 for b in self._guarded):
+            for block in self._guarded:
+                if block.guard_margin(self._k_next, t_next) < 0.0:
+                    break
+            else:
                 return scale
             scale *= 0.5
             np.multiply(kdot, scale * self.dt, out=self._dk)
-            space.retract(self._k, self._dk, self._k_next)
+            retract(self._k, self._dk, self._k_next)
         self._k_next[:] = self._k
         return 0.0

@@ -81,6 +81,7 @@ class Problem:
     input_names: Sequence[str] | None = None
     param_names: Sequence[str] | None = None
     name: str = "problem"
+    _space: ParameterSpace = field(init=False, repr=False)
     _alpha: ClassKFunction = field(init=False, repr=False)
     _alpha_rho: ClassKFunction = field(init=False, repr=False)
 
@@ -90,6 +91,7 @@ class Problem:
         if not isinstance(self.params, ParameterSpace):
             raise ProblemError("params must be an int or a ParameterSpace (dim, tangent_dim, "
                                "retract)")
+        self._space: ParameterSpace = self.params
         if not isinstance(self.n_x, int) or self.n_x < 1:
             raise ProblemError(f"n_x must be a positive integer, got {self.n_x!r}")
         if not (isinstance(self.mu, (int, float)) and np.isfinite(self.mu) and self.mu > 0):
@@ -129,8 +131,7 @@ class Problem:
     @property
     def space(self) -> ParameterSpace:
         """The parameter space (always a :class:`ParameterSpace` after construction)."""
-        assert isinstance(self.params, ParameterSpace)  # narrowed in __post_init__
-        return self.params
+        return self._space
 
     @property
     def alpha_fn(self) -> ClassKFunction:

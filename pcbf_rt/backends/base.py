@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pcbf_rt.compiler import QpData
+from pcbf_rt.constraints._checks import all_finite
 from pcbf_rt.constraints.base import FloatArray
 from pcbf_rt.errors import BackendError, SolverError
 
@@ -116,7 +117,7 @@ class Backend(ABC):
         else:
             self.error = ""
             if status is QpStatus.SOLVED:
-                if not math.isfinite(float(self.z.sum())):
+                if not all_finite(self.z):
                     self.error = "solver returned a non-finite solution"
                     status = QpStatus.ERROR
                 elif self.options.verify_tol > 0:
@@ -129,20 +130,23 @@ class Backend(ABC):
         return status
 
     def _verify(self) -> QpStatus:
-        """Check lo ≤ A z ≤ hi to the verification tolerance."""
+        """Check lo ≤ A z ≤ hi to ``verify_tol``·(1 + |bound|) (fast path: absolute test)."""
         qp = self.qp
         assert qp is not None
-        Az, gap, scale = self._Az, self._gap, self._scale
+        Az, gap, over = self._Az, self._gap, self._scale
         np.dot(qp.A, self.z, out=Az)
         np.subtract(qp.lo, Az, out=gap)
-        np.subtract(Az, qp.hi, out=scale)
-        np.maximum(gap, scale, out=gap)
-        worst = int(np.argmax(gap))
-        bound = qp.lo[worst] if Az[worst] < qp.lo[worst] else qp.hi[worst]
-        if gap[worst] > self.options.verify_tol * (1.0 + abs(bound)):
-            self.error = (f"solution violates row {worst} ({qp.owner_of_row(worst)}) by "
-                          f"{gap[worst]:.3g}")
-            return QpStatus.ERROR
+        np.subtract(Az, qp.hi, out=over)
+        np.maximum(gap, over, out=gap)
+        tol = self.options.verify_tol
+        if gap.max() <= tol:
+            return QpStatus.SOLVED
+        for row in np.flatnonzero(gap > tol):
+            bound = qp.lo[row] if Az[row] < qp.lo[row] else qp.hi[row]
+            if gap[row] > tol * (1.0 + abs(bound)):
+                self.error = (f"solution violates row {row} ({qp.owner_of_row(int(row))}) by "
+                              f"{gap[row]:.3g}")
+                return QpStatus.ERROR
         return QpStatus.SOLVED
 
     @abstractmethod

@@ -59,12 +59,30 @@ def call_array(
         out = fn(*args)
     except Exception as exc:  # a user function may raise anything: report it by name
         raise ModelError(name, f"{what} raised {type(exc).__name__}: {exc}") from exc
-    arr = np.asarray(out, dtype=np.float64)
+    if type(out) is np.ndarray and out.dtype == np.float64:
+        arr = out
+    else:
+        try:
+            arr = np.asarray(out, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ModelError(name, f"{what} must return a float array of shape {shape}, got "
+                                   f"{type(out).__name__}") from exc
     if arr.shape != shape:
         if arr.size == math.prod(shape) and arr.ndim <= 1 and len(shape) == 1:
             arr = arr.reshape(shape)
         else:
             raise ModelError(name, f"{what} must return shape {shape}, got {arr.shape}")
-    if not math.isfinite(float(arr.sum())) and not np.isfinite(arr).all():
+    if not all_finite(arr):
         raise ModelError(name, f"{what} returned non-finite values {arr.tolist()}")
     return arr
+
+
+def all_finite(arr: FloatArray) -> bool:
+    """Fast finiteness test for small arrays.
+
+    ``vdot(a, a)`` is NaN or inf iff some entry is (or on overflow above ≈ 1e154, where the
+    exact test decides); one BLAS call is several times cheaper than ``isfinite(a).all()``.
+    """
+    if math.isfinite(float(np.vdot(arr, arr))):
+        return True
+    return bool(np.isfinite(arr).all())
