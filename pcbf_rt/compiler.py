@@ -12,6 +12,7 @@ index into the CSC data array, so explicit zeros are kept and the pattern never 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -19,7 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from pcbf_rt.constraints.base import INF, BoolArray, FloatArray, Layout, RowBlock, StepContext
-from pcbf_rt.errors import ProblemError
+from pcbf_rt.errors import ModelError, PcbfError, ProblemError
 
 IntArray = np.ndarray
 
@@ -172,9 +173,32 @@ class CompiledQP(QpData):
         np.dot(self._neg2W, u_ref, out=self.q[: self.layout.n_u])
 
     def fill(self, ctx: StepContext) -> None:
-        """Refresh every block's rows for the step in ``ctx``."""
+        """Refresh every block's rows for the step in ``ctx``.
+
+        Raises:
+            ModelError: If a block raises (named by its piece or constraint where known, else
+                by the block) or writes a NaN; nothing has been solved at that point.
+        """
         for block in self.blocks:
-            block.fill(ctx)
+            try:
+                block.fill(ctx)
+            except PcbfError:
+                raise
+            except Exception as exc:  # a block's model code failed: name the block
+                raise ModelError(block.name, f"{type(exc).__name__}: {exc}") from exc
+        if (not math.isfinite(float(np.vdot(self.A, self.A)))
+                or math.isnan(float(self.lo.sum())) or math.isnan(float(self.hi.sum()))):
+            self._name_bad_rows()
+
+    def _name_bad_rows(self) -> None:
+        bad = ~np.isfinite(self.A).all(axis=1) | np.isnan(self.lo) | np.isnan(self.hi)
+        bad |= (self.lo == INF) | (self.hi == -INF)
+        if bad.any():
+            row = int(np.flatnonzero(bad)[0])
+            owner = next(s.name for s in self.spans if s.start <= row < s.stop)
+            raise ModelError(owner, f"row {row} is not finite (coefficients "
+                                    f"{self.A[row].tolist()}, bounds [{self.lo[row]}, "
+                                    f"{self.hi[row]}])")
 
     def owner_of_row(self, row: int) -> str:
         """Name the block that owns ``row``."""

@@ -1,14 +1,15 @@
 """The embeddable safety filter: compile once, one call per control step (paper Problem 2).
 
-    flt = SafetyFilter(problem, backend="daqp", dt=0.01)
-    u = flt(x, u_ref, t)     # solves eq. (9), advances k by dt, returns the safe input
-    flt.last                 # StepRecord of that call
+flt = SafetyFilter(problem, backend="daqp", dt=0.01)
+u = flt(x, u_ref, t)     # solves eq. (9), advances k by dt, returns the safe input
+flt.last                 # StepRecord of that call
 """
 
 from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -20,10 +21,10 @@ from pcbf_rt.constraints.barrier import MinBarrier
 from pcbf_rt.constraints.base import FloatArray, Layout, RowBlock, StepContext
 from pcbf_rt.constraints.inputs import InputRows
 from pcbf_rt.constraints.param import ParamRows
-from pcbf_rt.errors import InfeasibleError, InputError, ProblemError
+from pcbf_rt.errors import InputError, ProblemError
+from pcbf_rt.fallback import Fallback
 from pcbf_rt.problem import Problem
 from pcbf_rt.record import InfeasiblePolicy, StepRecord, StepStatus
-from pcbf_rt.relax import SlackQP
 
 _GUARD_HALVINGS = 30
 
@@ -42,7 +43,7 @@ class SafetyFilter:
     def __init__(
         self,
         problem: Problem,
-        backend: str = "daqp",
+        backend: str | Backend = "daqp",
         dt: float = 0.01,
         *,
         k0: Any = None,
@@ -51,16 +52,18 @@ class SafetyFilter:
         guard: bool = True,
         max_refine_rounds: int | None = None,
         fallback_backend: str = "daqp",
+        deadline: float | None = None,
     ) -> None:
         """Compile ``problem`` and set the backend up once.
 
         Args:
             problem: The PCBF-QP problem.
-            backend: ``daqp`` (default), ``osqp``, ``proxsuite``, ``piqp`` or
-                ``qpsolvers:<solver>``.
+            backend: ``daqp`` (default), ``osqp``, ``proxsuite``, ``piqp``,
+                ``qpsolvers:<solver>``, or a not-yet-set-up :class:`Backend` instance.
             dt: Control period in [s] (> 0); the step's k-update and sampled-data rows use it.
             k0: Initial parameter, shape (n_k,); the problem's ``k0`` by default.
-            infeasible: Policy when the QP cannot be solved: ``"slack"`` or ``"raise"``.
+            infeasible: Policy when the QP cannot be solved: ``"slack"`` (default),
+                ``"hold"`` or ``"raise"`` (see :mod:`pcbf_rt.fallback`).
             solver_options: Shared tolerance / iteration / time budget.
             guard: Keep every parameter constraint ≥ 0 at every sample by backtracking the
                 k-step (design §5).
@@ -71,6 +74,9 @@ class SafetyFilter:
                 failed, and on this degenerate QP (many slacks at their bound, a large linear
                 penalty) OSQP and ProxSuite were measured failing cold on 4 % and 3 % of the
                 steps of a replay, DAQP and PIQP on none.
+            deadline: Per-call solver time budget [s]; a call whose solves take longer is
+                reported (``StepRecord.deadline_missed``). Solvers that support a time
+                limit (DAQP, OSQP) also get it, unless ``solver_options`` sets one.
 
         Raises:
             ProblemError: For invalid dt or policy.
@@ -107,14 +113,19 @@ class SafetyFilter:
         self.guard = guard
         self.max_refine_rounds = (sum(b.refine_rounds for b in blocks)
                                   if max_refine_rounds is None else max_refine_rounds)
-        self.backend_name = backend
-        self.fallback_backend = fallback_backend
-        make_backend(fallback_backend)  # fail at compile time on an unknown name
-        self.backend: Backend = make_backend(backend, solver_options)
+        if deadline is not None and not (math.isfinite(deadline) and deadline > 0):
+            raise ProblemError(f"deadline must be finite and > 0 [s], got {deadline!r}")
+        self.deadline = math.inf if deadline is None else float(deadline)
+        if deadline is not None and (solver_options is None or not solver_options.time_limit):
+            solver_options = replace(solver_options or SolverOptions(), time_limit=deadline)
+        if isinstance(backend, Backend):
+            self.backend = backend
+            self.backend_name = backend.name
+        else:
+            self.backend = make_backend(backend, solver_options)
+            self.backend_name = backend
         self.backend.setup(self.qp)
-        self._slack_qp = SlackQP(self.qp)
-        self._slack_backend: Backend | None = None
-        self._solver_options = solver_options
+        self.fallback = Fallback(self.qp, self.policy, fallback_backend, solver_options)
         self._ctx = StepContext(self.layout, self.dt)
         self._retract = space.retract
         self._k = problem.check_k(problem.k0 if k0 is None else k0, "k0")
@@ -144,8 +155,7 @@ class SafetyFilter:
         self._t_last = -math.inf
         self.last = None
         self.backend.reset_warm_start()
-        if self._slack_backend is not None:
-            self._slack_backend.reset_warm_start()
+        self.fallback.reset()
 
     # --------------------------------------------------------------- checking
     def _vector(self, value: Any, size: int, argument: str, out: FloatArray) -> None:
@@ -224,18 +234,16 @@ class SafetyFilter:
                 np.copyto(ctx.z, backend.z)
         error = backend.error
         slack = 0.0
+        missed = qp_status is QpStatus.MAX_ITER or qp_status is QpStatus.TIME_LIMIT
         if qp_status is QpStatus.SOLVED:
             z = backend.z
             status = StepStatus.OPTIMAL
         else:
-            if self.policy is InfeasiblePolicy.RAISE:
-                raise InfeasibleError(f"PCBF-QP not solved at t={tf}: {qp_status.value}"
-                                      + (f" ({error})" if error else ""))
-            z, slack, extra = self._relaxed_solve(tf, qp_status, error)
+            z, slack, extra, status = self.fallback.solve(tf, qp_status, error)
             iterations += extra
             solves += 1
-            status = StepStatus.RELAXED
         solve_time = time.perf_counter() - t0
+        missed = missed or solve_time > self.deadline
 
         m = self.layout.n_u
         if self._reporting:
@@ -249,32 +257,12 @@ class SafetyFilter:
             status=status, qp_status=qp_status, h=float(self.barrier.values.min()),
             pieces=self.barrier.values.copy(), imposed=self.barrier.imposed.copy(),
             rho=self.rho_rows.values.copy(), slack=slack, iterations=iterations, solves=solves,
-            solve_time=solve_time, guard_scale=scale, error=error,
+            solve_time=solve_time, guard_scale=scale, error=error, deadline_missed=missed,
             reports=self._reports.copy())
         self._k[:] = self._k_next
         self._t_last = tf
         self.last = record
         return record.u
-
-    def _relaxed_solve(self, t: float, qp_status: QpStatus,
-                       error: str) -> tuple[FloatArray, float, int]:
-        """Solve the exact-penalty slack QP (design §6)."""
-        self._slack_qp.sync()
-        if self._slack_backend is None:
-            self._slack_backend = make_backend(self.fallback_backend, self._solver_options)
-            self._slack_backend.setup(self._slack_qp)
-        else:
-            # always cold: relaxed steps are rare and far apart, and a warm-started DAQP was
-            # measured returning wrong points on this degenerate QP (0.6 % of solves)
-            self._slack_backend.reset_warm_start()
-        sb = self._slack_backend
-        st = sb.solve()
-        if st is not QpStatus.SOLVED:
-            raise InfeasibleError(f"PCBF-QP not solved at t={t} ({qp_status.value}"
-                                  f"{'; ' + error if error else ''}) and its slack relaxation "
-                                  f"failed too ({st.value}{'; ' + sb.error if sb.error else ''})")
-        nz = self.qp.n_z
-        return sb.z[:nz], self._slack_qp.slack(sb.z), sb.iterations
 
     def _advance_k(self, kdot: FloatArray, t: float) -> float:
         """k_next = retract(k, s·dt·k̇) with the largest s ∈ {1, ½, ¼, …, 0} keeping ρ ≥ 0."""

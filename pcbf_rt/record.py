@@ -18,6 +18,8 @@ class StepStatus(enum.Enum):
     """The PCBF-QP (Problem 2, eq. 9) was solved."""
     RELAXED = "relaxed"
     """The PCBF-QP failed (infeasible or solver failure); the exact-penalty slack QP was used."""
+    HOLD = "hold"
+    """The PCBF-QP failed; k̇ = 0 and the input maximising the barrier rate over U was used."""
 
 
 class InfeasiblePolicy(enum.Enum):
@@ -25,6 +27,8 @@ class InfeasiblePolicy(enum.Enum):
 
     SLACK = "slack"
     """Solve the exact-penalty ℓ1 relaxation (zero slack whenever the QP is feasible)."""
+    HOLD = "hold"
+    """Hold the parameter (k̇ = 0) and apply the input maximising the barrier rate over U."""
     RAISE = "raise"
     """Raise :class:`~pcbf_rt.errors.InfeasibleError`; the filter state is unchanged."""
 
@@ -45,12 +49,15 @@ class StepRecord:
         pieces: Each piece value h_j, shape (n_pieces,).
         imposed: Whether each piece's row was imposed, shape (n_pieces,).
         rho: Each scalar parameter constraint ρ_i(k, t), shape (n_rho,).
-        slack: Total slack used by the relaxation (0 when OPTIMAL).
+        slack: Total slack of the relaxation, or for HOLD how far the best input falls short
+            of the barrier condition (0 when OPTIMAL).
         iterations: Solver iterations summed over the step's solves.
         solves: Number of QP solves (1 + refinement rounds + relaxation).
         solve_time: Wall time inside the solver backend(s) in [s].
         guard_scale: Fraction of the k-step kept by the sample-exact guard (1 = untouched).
         error: Solver error text of a failed main solve ('' otherwise).
+        deadline_missed: The main solve hit its iteration or time budget, or the solver time
+            exceeded the filter's ``deadline``.
         reports: Numbers reported by row blocks (e.g. LMI eigenvalues), named by
             ``SafetyFilter.report_names``, shape (n_reports,).
     """
@@ -72,4 +79,5 @@ class StepRecord:
     solve_time: float
     guard_scale: float
     error: str
+    deadline_missed: bool
     reports: FloatArray

@@ -180,7 +180,7 @@ def test_infeasible_step_slack_policy_reports_the_relaxation() -> None:
 
 
 def test_unknown_policy_lists_allowed() -> None:
-    with pytest.raises(ProblemError, match="allowed: slack, raise"):
+    with pytest.raises(ProblemError, match="allowed: slack, hold, raise"):
         _acc_filter().__class__(acc.make_problem(acc.SCENARIOS["sudden_stop"].leader),
                                 infeasible="ignore")
     with pytest.raises(ProblemError, match="dt"):

@@ -38,7 +38,7 @@ def test_slack_is_zero_on_feasible_steps(backend: str) -> None:
 
 def test_fallback_solver_is_independent_of_the_main_backend() -> None:
     flt = SafetyFilter(acc.make_problem(acc.SCENARIOS["sudden_stop"].leader), backend="osqp")
-    assert flt.fallback_backend == "daqp"
+    assert flt.fallback.backend_name == "daqp"
     with pytest.raises(Exception, match="unknown backend"):
         SafetyFilter(acc.make_problem(acc.SCENARIOS["sudden_stop"].leader),
                      fallback_backend="nope")

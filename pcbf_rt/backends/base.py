@@ -123,6 +123,8 @@ class Backend(ABC):
                 elif self.options.verify_tol > 0:
                     status = self._verify()
         if status is not QpStatus.SOLVED:
+            if not self.error:
+                self.error = f"{self.name} returned status {status.value}"
             try:
                 self.reset_warm_start()
             except Exception as exc:  # pragma: no cover - reported, never raised

@@ -22,9 +22,9 @@ from typing import Any
 import numpy as np
 
 from pcbf_rt.classk import ClassKFunction, Linear
-from pcbf_rt.constraints._checks import call_array, call_scalar
+from pcbf_rt.constraints._checks import all_finite, call_array, call_scalar
 from pcbf_rt.constraints.base import INF, BoolArray, FloatArray, Layout, RowBlock, StepContext
-from pcbf_rt.errors import ProblemError
+from pcbf_rt.errors import ModelError, PcbfError, ProblemError
 
 
 class BarrierPiece(ABC):
@@ -214,7 +214,15 @@ class MinBarrier(RowBlock):
             The composite value h(x, k, t).
         """
         for j, piece in enumerate(self.pieces):
-            out[j] = piece.value(x, k, t)
+            try:
+                out[j] = piece.value(x, k, t)
+            except PcbfError:
+                raise
+            except Exception as exc:  # library and user pieces alike are reported by name
+                raise ModelError(piece.name, f"value raised {type(exc).__name__}: {exc}") from exc
+        if not all_finite(out):
+            bad = int(np.flatnonzero(~np.isfinite(out))[0])
+            raise ModelError(self.pieces[bad].name, f"value is not finite ({out[bad]})")
         return float(out.min())
 
     def is_imposed(self, piece: BarrierPiece) -> bool:
@@ -230,4 +238,9 @@ class MinBarrier(RowBlock):
             imposed[j] = vals[j] <= hmin + margin
         for j, piece in enumerate(self.pieces):
             A, lo, hi = self._views[j]
-            piece.fill_rows(ctx, float(vals[j]), bool(imposed[j]), self, A, lo, hi)
+            try:
+                piece.fill_rows(ctx, float(vals[j]), bool(imposed[j]), self, A, lo, hi)
+            except PcbfError:
+                raise
+            except Exception as exc:
+                raise ModelError(piece.name, f"row raised {type(exc).__name__}: {exc}") from exc

@@ -19,9 +19,9 @@ from typing import Any
 import numpy as np
 
 from pcbf_rt.classk import ClassKFunction, Linear
-from pcbf_rt.constraints._checks import call_array, call_scalar
+from pcbf_rt.constraints._checks import all_finite, call_array, call_scalar
 from pcbf_rt.constraints.base import INF, BoolArray, FloatArray, Layout, RowBlock, StepContext
-from pcbf_rt.errors import ProblemError
+from pcbf_rt.errors import ModelError, PcbfError, ProblemError
 
 
 class ParamConstraint(ABC):
@@ -163,7 +163,10 @@ class ParamRows(RowBlock):
     def evaluate(self, k: FloatArray, t: float, out: FloatArray) -> float:
         """Write every ρ_i(k, t) into ``out`` and return the minimum (+inf if none)."""
         for i, c in enumerate(self.constraints):
-            out[i] = c.value(k, t)
+            out[i] = _guarded(c, "value", c.value, k, t)
+        if out.size and not all_finite(out):
+            bad = int(np.flatnonzero(~np.isfinite(out))[0])
+            raise ModelError(self.constraints[bad].name, f"value is not finite ({out[bad]})")
         return float(out.min()) if out.size else INF
 
     def fill(self, ctx: StepContext) -> None:
@@ -172,13 +175,23 @@ class ParamRows(RowBlock):
         self.evaluate(ctx.k, ctx.t, vals)
         for i, c in enumerate(self.constraints):
             A, lo, hi = self._views[i]
-            c.fill_rows(ctx, float(vals[i]), self.alpha, A, lo, hi)
+            _guarded(c, "row", c.fill_rows, ctx, float(vals[i]), self.alpha, A, lo, hi)
 
     def guard_margin(self, k: FloatArray, t: float) -> float:
         """Return min_i ρ_i(k, t) (+inf without constraints)."""
         best = INF
         for c in self.constraints:
-            v = c.value(k, t)
-            if v < best:
-                best = v
+            v = _guarded(c, "value", c.value, k, t)
+            if not v >= best:  # also catches NaN: a NaN margin fails the guard
+                best = v if v == v else -INF
         return best
+
+
+def _guarded(c: ParamConstraint, what: str, fn: Callable[..., Any], *args: Any) -> Any:
+    """Call ``fn`` and report any non-library exception as a ModelError naming ``c``."""
+    try:
+        return fn(*args)
+    except PcbfError:
+        raise
+    except Exception as exc:  # library and user constraints alike are reported by name
+        raise ModelError(c.name, f"{what} raised {type(exc).__name__}: {exc}") from exc

@@ -1,0 +1,181 @@
+"""Failure semantics (design §6): infeasible steps, solver faults, deadlines, bad inputs.
+
+Tests marked FAULT INJECTION use tests/faults.py, which wraps a real backend and makes it fail
+on chosen solves; nothing else is mocked.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import BACKENDS
+from faults import FaultyBackend
+
+from pcbf_rt import (
+    InputPolytope,
+    PcbfError,
+    Problem,
+    SafetyFilter,
+    ScalarParamConstraint,
+    SmoothPiece,
+    StepStatus,
+)
+from pcbf_rt.backends import QpStatus
+from pcbf_rt.models import acc
+from pcbf_rt.stepper import rk4_step
+
+FAULT_STEPS = {150, 400, 401, 700, 1050}  # includes two in a row and one near the final stop
+
+
+def _wall_problem(alpha: float = 10.0) -> Problem:
+    """ẋ = u, |u| ≤ 1, h = k − x, k ≤ 2 (ρ): from x = 3 the QP is infeasible (needs u ≤ −10)."""
+    piece = SmoothPiece("wall", value=lambda x, k, t: k[0] - x[0],
+                        grad_x=lambda x, k, t: np.array([-1.0]),
+                        grad_k=lambda x, k, t: np.array([1.0]))
+    rho = ScalarParamConstraint("k_max", value=lambda k, t: 2.0 - k[0],
+                                grad_k=lambda k, t: np.array([-1.0]))
+    return Problem(f=lambda x: np.zeros(1), g=lambda x: np.ones((1, 1)), n_x=1,
+                   inputs=InputPolytope.box(-1.0, 1.0), params=1, barrier=[piece], rho=[rho],
+                   alpha=alpha, k0=[2.0])
+
+
+def test_hold_policy_applies_the_best_braking_input_with_frozen_parameter() -> None:
+    flt = SafetyFilter(_wall_problem(), dt=0.01, infeasible="hold")
+    u = flt([3.0], [1.0], 0.0)
+    rec = flt.last
+    assert rec.status is StepStatus.HOLD and rec.qp_status is QpStatus.INFEASIBLE
+    assert u[0] == pytest.approx(-1.0) and np.array_equal(rec.kdot, [0.0])
+    # best rate −u − α(h) + ... : row −u ≥ 10 at u = −1 falls short by 9
+    assert rec.slack == pytest.approx(9.0)
+    assert np.array_equal(flt.k, [2.0])
+
+
+@pytest.mark.parametrize("policy", ["slack", "hold"])
+def test_fallback_recovers_from_outside_the_safe_set(policy: str) -> None:
+    # x = 3, k = 2: h = −1 and the row needs u ≤ −2, infeasible until h ≥ −½
+    flt = SafetyFilter(_wall_problem(alpha=2.0), dt=0.01, infeasible=policy)
+    x = np.array([3.0])
+    statuses, hs = [], []
+    for i in range(300):
+        u = flt(x, [1.0], i * 0.01)
+        statuses.append(flt.last.status)
+        hs.append(flt.last.h)
+        x = x + 0.01 * u
+    assert statuses[0] is not StepStatus.OPTIMAL  # started outside D_h(k)
+    assert statuses[-1] is StepStatus.OPTIMAL  # the QP became feasible again
+    # h recovers monotonically; once feasible, ḣ ≥ −α·h (α = 2) lets it approach 0 like
+    # −½·e^{−2(t − ½)}: −3.4e-3 at t = 3 s
+    assert np.all(np.diff(hs) > 0) and -4e-3 <= hs[-1] < 0.0
+
+
+def _run_with_faults(backend, steps: int = 1500):
+    sc = acc.SCENARIOS["sudden_stop"]
+    problem = acc.make_problem(sc.leader)
+    flt = SafetyFilter(problem, backend=backend, dt=0.01)
+    x = np.array(sc.x0)
+    recs = []
+    for i in range(steps):
+        t = i * 0.01
+        u = flt(x, [1.0], t)
+        recs.append(flt.last)
+        x = rk4_step(lambda t, x, u: problem.xdot(x, u), t, x, u, 0.01)
+    return sc, flt, recs
+
+
+@pytest.mark.parametrize("mode", ["status", "nan", "exception"])
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_solver_faults_fall_back_and_never_poison_later_steps(backend: str, mode: str) -> None:
+    """FAULT INJECTION: the wrapped real backend fails on FAULT_STEPS."""
+    faulty = FaultyBackend(backend, {s + 1 for s in FAULT_STEPS}, mode)
+    sc, flt, recs = _run_with_faults(faulty)
+    _, _, clean = _run_with_faults(backend)
+    for i, (rec, ref) in enumerate(zip(recs, clean, strict=True)):
+        if i in FAULT_STEPS:
+            assert rec.status is StepStatus.RELAXED and rec.qp_status is QpStatus.ERROR
+            assert rec.error  # the failure is described, not hidden
+            # a failed solve of a feasible QP: the exact-penalty relaxation returns its
+            # solution (zero slack), so the applied input is still the safe optimum
+            assert rec.slack <= 1e-9 and abs(rec.u[0] - ref.u[0]) <= 1e-5
+        else:
+            assert rec.status is StepStatus.OPTIMAL
+        assert abs(rec.u[0]) <= 1.0 + 1e-9 and rec.rho.min() >= 0.0
+    assert faulty.resets >= len(FAULT_STEPS)  # each failure dropped the warm start
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_deadline_misses_are_reported(backend: str) -> None:
+    """FAULT INJECTION: a solve made slow (5 ms) against a 1 ms per-call deadline."""
+    faulty = FaultyBackend(backend, {11}, "slow", sleep=0.005)
+    sc = acc.SCENARIOS["sudden_stop"]
+    flt = SafetyFilter(acc.make_problem(sc.leader), backend=faulty, dt=0.01, deadline=1e-3)
+    x = np.array(sc.x0)
+    missed = []
+    for i in range(20):
+        u = flt(x, [1.0], i * 0.01)
+        missed.append(flt.last.deadline_missed)
+        x = rk4_step(lambda t, x, u: flt.problem.xdot(x, u), i * 0.01, x, u, 0.01)
+    assert missed[10] and sum(missed) == 1
+
+
+def test_iteration_budget_miss_is_reported_and_falls_back() -> None:
+    from pcbf_rt import SolverOptions
+
+    sc = acc.SCENARIOS["sudden_stop"]
+    flt = SafetyFilter(acc.make_problem(sc.leader), backend="osqp", dt=0.01,
+                       solver_options=SolverOptions(max_iter=1))
+    flt([0.0, 0.0], [1.0], 0.0)
+    rec = flt.last
+    assert rec.qp_status is QpStatus.MAX_ITER and rec.deadline_missed
+    assert rec.status is StepStatus.RELAXED and abs(rec.u[0]) <= 1.0
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_faults_in_user_inputs_and_functions_leave_the_loop_safe(backend: str) -> None:
+    """FAULT INJECTION: NaN in x and a leader signal that throws on chosen steps.
+
+    The loop does what a zero-order-hold actuator does on a dropped sample: it keeps the
+    previous input for that step. Every failed call must raise the library's error without
+    touching the filter, and the next good call must bring the run back: ρ ≥ 0 throughout
+    (k is the filter's own state), p ≤ d, and h back to ≥ 0 within a second of each fault
+    (a held input is not filtered for that step, so h may dip meanwhile).
+    """
+    sc = acc.SCENARIOS["stopped_leader"]
+    problem = acc.make_problem(sc.leader)
+    leader = problem.rho[0]
+    good_value = leader.leader.value
+    calls = {"n": 0}
+
+    class FlakyLeader(type(leader.leader)):
+        def value(self, t):
+            calls["n"] += 1
+            if calls["n"] in {700, 1500}:
+                raise OSError("radar dropout")
+            return good_value(t)
+
+    leader.leader = FlakyLeader(20.0)
+    flt = SafetyFilter(problem, backend=backend, dt=0.01)
+    x = np.array(sc.x0)
+    u = np.array([0.0])
+    faults, ps, rhos, hs = [], [], [], []
+    for i in range(1500):
+        t = i * 0.01
+        x_meas = x.copy()
+        if i in (200, 900, 1300):
+            x_meas[0] = np.nan  # a corrupted measurement
+        k_before = flt.k
+        try:
+            u = flt(x_meas, [1.0], t)
+            assert flt.last.status is StepStatus.OPTIMAL
+        except PcbfError as exc:
+            faults.append((i, type(exc).__name__))
+            assert np.array_equal(flt.k, k_before)
+        rhos.append(problem.rho[1].value(flt.k, t))
+        hs.append(flt.barrier.evaluate(x, flt.k, t, np.empty(3)))
+        x = rk4_step(lambda t, x, u: problem.xdot(x, u), t, x, u, 0.01)
+        ps.append(x[0])
+    kinds = [k for _, k in faults]
+    assert kinds.count("InputError") == 3 and kinds.count("ModelError") >= 1
+    assert max(ps) <= 20.0 and min(rhos) >= 0.0
+    for i, _ in faults:
+        assert max(hs[i + 1:i + 101]) >= 0.0
+    assert min(hs[-100:]) >= 0.0
