@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -73,20 +74,45 @@ def check_jacobians(problem: Problem, x: FloatArray, k: FloatArray, t: float, *,
         space.retract(k, d, kk)
         return kk.copy()
 
+    eye = np.eye(n)
     out: list[JacobianCheck] = []
     for piece in problem.barrier:
-        fx = np.array([_central(lambda e, i=i: piece.value(x + e * np.eye(n)[i], k, t), eps)
-                       for i in range(n)])
-        fk = np.array([_central(lambda e, l=l: piece.value(x, k_along(l, e), t), eps)
+        h = piece.value
+        fx = np.array([_central(partial(_shift_x, h, x, eye[i], k, t), eps) for i in range(n)])
+        fk = np.array([_central(partial(_shift_k, h, x, k_along, l, t), eps)
                        for l in range(nkd)])
-        ft = np.array([_central(lambda e: piece.value(x, k, t + e), eps)])
+        ft = np.array([_central(partial(_shift_t, h, x, k, t), eps)])
         out.append(_compare(piece.name, "x", np.asarray(piece.grad_x(x, k, t)), fx, tol))
         out.append(_compare(piece.name, "k", np.asarray(piece.grad_k(x, k, t)), fk, tol))
         out.append(_compare(piece.name, "t", np.array([piece.grad_t(x, k, t)]), ft, tol))
     for c in problem.rho:
-        fk = np.array([_central(lambda e, l=l: c.value(k_along(l, e), t), eps)
+        r = c.value
+        fk = np.array([_central(partial(_shift_rho_k, r, k_along, l, t), eps)
                        for l in range(nkd)])
-        ft = np.array([_central(lambda e: c.value(k, t + e), eps)])
+        ft = np.array([_central(partial(_shift_rho_t, r, k, t), eps)])
         out.append(_compare(c.name, "k", np.asarray(c.grad_k(k, t)), fk, tol))
         out.append(_compare(c.name, "t", np.array([c.grad_t(k, t)]), ft, tol))
     return out
+
+
+def _shift_x(h: Callable[..., float], x: FloatArray, d: FloatArray, k: FloatArray, t: float,
+             e: float) -> float:
+    return h(x + e * d, k, t)
+
+
+def _shift_k(h: Callable[..., float], x: FloatArray, k_along: Callable[[int, float], FloatArray],
+             l: int, t: float, e: float) -> float:
+    return h(x, k_along(l, e), t)
+
+
+def _shift_t(h: Callable[..., float], x: FloatArray, k: FloatArray, t: float, e: float) -> float:
+    return h(x, k, t + e)
+
+
+def _shift_rho_k(r: Callable[..., float], k_along: Callable[[int, float], FloatArray], l: int,
+                 t: float, e: float) -> float:
+    return r(k_along(l, e), t)
+
+
+def _shift_rho_t(r: Callable[..., float], k: FloatArray, t: float, e: float) -> float:
+    return r(k, t + e)

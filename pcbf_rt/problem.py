@@ -29,7 +29,7 @@ def _spd(name: str, mat: Any, size: int) -> FloatArray:
     if mat is None:
         return np.eye(size)
     arr = np.atleast_2d(np.asarray(mat, dtype=np.float64))
-    if arr.shape == (1, size) and size > 1 or arr.ndim == 2 and arr.shape == (1, 1) and size > 1:
+    if size > 1 and arr.shape in ((1, size), (1, 1)):  # a diagonal given as a row or scalar
         arr = np.diag(np.broadcast_to(arr.ravel(), (size,)))
     if arr.shape != (size, size):
         raise ProblemError(f"{name} must have shape ({size}, {size}), got {arr.shape}")

@@ -131,13 +131,13 @@ def simulate(
             return problem.xdot(x, u)
     n, m = problem.n_x, problem.n_u
     n_k, n_kd = problem.space.dim, problem.space.tangent_dim
-    J, I = len(problem.barrier), len(problem.rho)
+    n_pieces, n_rho = len(problem.barrier), len(problem.rho)
     N = steps + 1
     nan = math.nan
     traj = Trajectory(
-        t=np.arange(N) * dt, x=np.full((N, n), nan), k=np.full((N, n_k), nan),
+        t=np.arange(N, dtype=np.float64) * dt, x=np.full((N, n), nan), k=np.full((N, n_k), nan),
         u_ref=np.full((N, m), nan), u=np.full((N, m), nan), kdot=np.full((N, n_kd), nan),
-        pieces=np.full((N, J), nan), h=np.full(N, nan), rho=np.full((N, I), nan),
+        pieces=np.full((N, n_pieces), nan), h=np.full(N, nan), rho=np.full((N, n_rho), nan),
         status=[""] * N, solve_us=np.full(N, nan), slack=np.zeros(N), guard_scale=np.ones(N),
         reports=np.full((N, len(flt.report_names)), nan),
         state_names=tuple(problem.state_names or ()),

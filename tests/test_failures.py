@@ -87,7 +87,7 @@ def _run_with_faults(backend, steps: int = 1500):
 def test_solver_faults_fall_back_and_never_poison_later_steps(backend: str, mode: str) -> None:
     """FAULT INJECTION: the wrapped real backend fails on FAULT_STEPS."""
     faulty = FaultyBackend(backend, {s + 1 for s in FAULT_STEPS}, mode)
-    sc, flt, recs = _run_with_faults(faulty)
+    _, _, recs = _run_with_faults(faulty)
     _, _, clean = _run_with_faults(backend)
     for i, (rec, ref) in enumerate(zip(recs, clean, strict=True)):
         if i in FAULT_STEPS:

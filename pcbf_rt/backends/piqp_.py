@@ -4,9 +4,10 @@ PIQP needs Fortran-ordered matrices: the compiler's C-ordered rows are copied in
 preallocated Fortran buffer. Infinite bounds are passed as ±inf: a large finite stand-in
 (1e20) made PIQP treat the row as a real distant bound and hit its iteration limit. Rows
 unbounded on both sides (inactive min-pieces) make PIQP print a notice on every update, so
-updates and solves run with stdout and stderr silenced. Interior-point iterates stop short of bounds when
-u_ref sits exactly on one (5.9e-5 measured at t = 0 of the adaptive-cruise example whatever
-eps_abs/eps_rel); checking the duality gap to 1e-12 brings that to 5e-7 in 15 iterations.
+updates and solves run with stdout and stderr silenced. Interior-point iterates stop short of
+bounds when u_ref sits exactly on one (5.9e-5 measured at t = 0 of the adaptive-cruise
+example whatever eps_abs/eps_rel); checking the duality gap to 1e-12 brings that to 5e-7 in 15
+iterations.
 """
 
 from __future__ import annotations

@@ -7,6 +7,7 @@ warm start. Two-sided rows are split into one-sided ones, infinite sides dropped
 from __future__ import annotations
 
 import warnings
+from typing import Any
 
 import numpy as np
 import qpsolvers
@@ -54,12 +55,13 @@ class QpsolversBackend(Backend):
         return f"qpsolvers {qpsolvers.__version__}"
 
 
-def _tolerances(solver: str, eps: float) -> dict[str, float]:
+def _tolerances(solver: str, eps: float) -> dict[str, Any]:
     """Map the shared tolerance onto each solver's own option names."""
-    return {
+    table: dict[str, dict[str, Any]] = {
         "osqp": {"eps_abs": eps, "eps_rel": eps, "polishing": True},
         "proxqp": {"eps_abs": eps, "eps_rel": 0.0},
         "piqp": {"eps_abs": eps, "eps_rel": 1e-12},
         # interior point: the gap tolerances decide how close u gets to an active bound
         "clarabel": {"tol_gap_abs": 1e-3 * eps, "tol_gap_rel": 1e-3 * eps, "tol_feas": eps},
-    }.get(solver, {})  # type: ignore[return-value]
+    }
+    return table.get(solver, {})
