@@ -27,6 +27,10 @@ from pcbf_rt.problem import Problem
 from pcbf_rt.record import InfeasiblePolicy, StepRecord, StepStatus
 
 _GUARD_HALVINGS = 30
+GUARD_TOL = 1e-12
+"""Margins above −GUARD_TOL pass the guard: rounding of ρ = 0 (e.g. d − p0 − ½v0² at a few
+metres, ulp ≈ 1e-15) must not halve a step whose barrier rows counted on the full k̇
+(measured: a start exactly on ρ1 = 0 had its first step halved and h0 fell to −4e-4)."""
 
 
 class SafetyFilter:
@@ -275,7 +279,7 @@ class SafetyFilter:
         scale = 1.0
         for _ in range(_GUARD_HALVINGS):
             for block in self._guarded:
-                if block.guard_margin(self._k_next, t_next) < 0.0:
+                if block.guard_margin(self._k_next, t_next) < -GUARD_TOL:
                     break
             else:
                 return scale

@@ -1,0 +1,39 @@
+"""Randomized safety campaigns (bounded in the default suite; the long run is documented).
+
+Every run must show: no violation of p ≤ d, 0 ≤ v ≤ 4, |u| ≤ 1 (to 1e-9); ρ ≥ −1e-12 at
+every sample (the guard's rounding tolerance); h ≥ −0.1·dt; and no relaxed step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from pcbf_rt.campaign import LEADER_KINDS, main, random_acc_case, run_acc_case
+
+
+@settings(max_examples=80, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(min_value=0, max_value=2**32 - 1))
+def test_random_acc_runs_are_safe(seed: int) -> None:
+    case = random_acc_case(np.random.default_rng(seed))
+    res = run_acc_case(case)
+    assert res.ok, (case, res)
+
+
+@pytest.mark.parametrize("kind", LEADER_KINDS)
+def test_every_leader_kind_is_covered(kind: str) -> None:
+    rng = np.random.default_rng(7)
+    cases = [c for c in (random_acc_case(rng) for _ in range(200)) if c.leader_kind == kind]
+    assert cases
+    for case in cases[:5]:
+        res = run_acc_case(case)
+        assert res.ok, (case, res)
+
+
+def test_campaign_command(capsys) -> None:
+    assert main(["--runs", "5", "--seed", "3"]) == 0
+    out = capsys.readouterr().out
+    assert '"runs": 5' in out and '"failures": 0' in out
