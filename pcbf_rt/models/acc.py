@@ -50,6 +50,7 @@ at every sample in exact arithmetic. The sample-exact ρ guard of the filter abs
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,7 +62,8 @@ from pcbf_rt.constraints.inputs import InputPolytope
 from pcbf_rt.constraints.param import ParamConstraint
 from pcbf_rt.errors import ProblemError
 from pcbf_rt.problem import Problem
-from pcbf_rt.signals import Constant, Linear as LinearSignal, Minimum, Signal
+from pcbf_rt.signals import Constant, Minimum, Signal
+from pcbf_rt.signals import Linear as LinearSignal
 
 _A = np.array([[0.0, 1.0], [0.0, 0.0]])
 _B = np.array([[0.0], [1.0]])
@@ -215,12 +217,20 @@ class LeaderConstraint(ParamConstraint):
 
     def fill_rows(self, ctx: StepContext, rho: float, alpha: ClassKFunction,
                   A: FloatArray, lo: FloatArray, hi: FloatArray) -> None:
-        """Exact one-step row −a − v0·b ≥ −D − α_ρ(ρ1) (module doc)."""
-        dt, t = ctx.dt, ctx.t
-        step_speed = (self.leader.value(t + dt) - self.leader.value(t)) / dt
+        """Exact one-step row −a − v0·b ≥ −D − α_ρ(ρ1) + r/dt (module doc).
+
+        r = 8·ulp of the positions involved is a rounding reserve: ρ1 = d − p0 − ½v0² is a
+        difference of numbers of size |d|, so when the row is tight the *computed* ρ1⁺ carries
+        rounding noise of a few ulp(|d|) (measured −1e-12 at d ≈ 200 m). The reserve keeps the
+        computed ρ1 ≥ 0; it is ≈ 1e-12 m/s at d = 20 m, far below anything physical.
+        """
+        dt, t, v0 = ctx.dt, ctx.t, float(ctx.k[1])
+        d_now, d_next = self.leader.value(t), self.leader.value(t + dt)
+        step_speed = (d_next - d_now) / dt
+        scale = max(abs(d_now), abs(d_next), abs(float(ctx.k[0])) + 0.5 * v0 * v0)
         A[0, 1] = -1.0
-        A[0, 2] = -float(ctx.k[1])
-        self.row_lo = lo[0] = -step_speed - _alpha(alpha, rho)
+        A[0, 2] = -v0
+        self.row_lo = lo[0] = -step_speed - _alpha(alpha, rho) + 8.0 * math.ulp(scale) / dt
         hi[0] = INF
 
 
