@@ -136,6 +136,7 @@ class SafetyFilter:
         self._k_next = np.zeros(space.dim)
         self._dk = np.zeros(space.tangent_dim)
         self._uref = np.zeros(problem.n_u)
+        self._x = np.zeros(problem.n_x)
         self._t_last = -math.inf
         self.last: StepRecord | None = None
 
@@ -207,10 +208,9 @@ class SafetyFilter:
             raise InputError("t", f"must be finite, got {tf}")
         if tf < self._t_last:
             raise InputError("t", f"went backwards: {tf} < previous {self._t_last}")
-        self._vector(x, self.layout.n_x, "x", ctx.x)
+        self._vector(x, self.layout.n_x, "x", self._x)
         self._vector(u_ref, self.layout.n_u, "u_ref", self._uref)
-        ctx.t = tf
-        ctx.k[:] = self._k
+        ctx.load(self._x, self._k, tf)
         ctx.fx[:] = problem.drift(ctx.x)
         ctx.gx[:] = problem.input_matrix(ctx.x)
         qp = self.qp

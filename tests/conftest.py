@@ -17,7 +17,7 @@ BACKENDS = ("daqp", "osqp", "proxsuite", "piqp")
 STEP_SIZES = (0.01, 0.001)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def acc_run(scenario: str, backend: str, dt: float):
     """Closed-loop replay of a published adaptive-cruise scenario (cached per session)."""
     sc = acc.SCENARIOS[scenario]

@@ -22,6 +22,7 @@ from pcbf_rt import (
     simulate,
 )
 from pcbf_rt.backends import QpStatus
+from pcbf_rt.filter import GUARD_TOL
 from pcbf_rt.models import acc
 from pcbf_rt.stepper import rk4_step
 
@@ -204,10 +205,12 @@ def test_sample_exact_guard_keeps_rho_nonnegative(guard: bool) -> None:
     flt = SafetyFilter(_guard_problem(), dt=0.2, guard=guard)
     traj = simulate(flt, [0.0], 6.0, lambda t: 1.0)
     if guard:
-        assert traj.rho.min() >= 0.0
+        # k settles on ρ = 0, where rounding alone moves ρ by ~1e-13 either way: the guard
+        # accepts margins above −GUARD_TOL rather than halving steps for rounding noise
+        assert traj.rho.min() >= -GUARD_TOL
         assert np.any(traj.guard_scale[:-1] < 1.0)  # it had to act
-    else:  # the Euler k-step alone crosses ρ = 0: the guard is what keeps it exact
-        assert traj.rho.min() < 0.0
+    else:  # the Euler k-step alone crosses ρ = 0 by far more than rounding
+        assert traj.rho.min() < -1e-4  # measured −4.0e-4
 
 
 def test_reset_restores_initial_behaviour() -> None:

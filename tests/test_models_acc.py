@@ -110,7 +110,7 @@ def test_sampled_data_rows_are_sufficient_for_the_exact_step() -> None:
         t = float(rng.uniform(0.0, 14.0))
         flt.reset(k)
         ctx = flt._ctx
-        ctx.x[:], ctx.k[:], ctx.t = x, k, t
+        ctx.load(x, k, t)
         ctx.fx[:] = problem.drift(x)
         ctx.gx[:] = problem.input_matrix(x)
         flt.qp.fill(ctx)

@@ -70,9 +70,9 @@ class BarrierPiece(ABC):
                 and imposed flag for this step (already decided before any row is filled).
             A: The piece's rows, shape (n_rows, n_z).
             lo: Lower bounds, shape (n_rows,).
-            hi: Upper bounds, shape (n_rows,).
+            hi: Upper bounds, shape (n_rows,); +inf from bind time, rows that need another
+                upper bound write it.
         """
-        hi[0] = INF
         if not imposed:
             lo[0] = -INF
             return
@@ -213,13 +213,15 @@ class MinBarrier(RowBlock):
         Returns:
             The composite value h(x, k, t).
         """
-        for j, piece in enumerate(self.pieces):
-            try:
+        piece = None
+        try:
+            for j, piece in enumerate(self.pieces):
                 out[j] = piece.value(x, k, t)
-            except PcbfError:
-                raise
-            except Exception as exc:  # library and user pieces alike are reported by name
-                raise ModelError(piece.name, f"value raised {type(exc).__name__}: {exc}") from exc
+        except PcbfError:
+            raise
+        except Exception as exc:  # library and user pieces alike are reported by name
+            assert piece is not None
+            raise ModelError(piece.name, f"value raised {type(exc).__name__}: {exc}") from exc
         if not all_finite(out):
             bad = int(np.flatnonzero(~np.isfinite(out))[0])
             raise ModelError(self.pieces[bad].name, f"value is not finite ({out[bad]})")
@@ -231,16 +233,17 @@ class MinBarrier(RowBlock):
 
     def fill(self, ctx: StepContext) -> None:
         """Evaluate pieces, decide which are imposed, and fill their rows."""
-        vals = self.values
-        hmin = self.evaluate(ctx.x, ctx.k, ctx.t, vals)
-        imposed = self.imposed
-        for j, margin in enumerate(self._margins):
-            imposed[j] = vals[j] <= hmin + margin
-        for j, piece in enumerate(self.pieces):
-            A, lo, hi = self._views[j]
-            try:
-                piece.fill_rows(ctx, float(vals[j]), bool(imposed[j]), self, A, lo, hi)
-            except PcbfError:
-                raise
-            except Exception as exc:
-                raise ModelError(piece.name, f"row raised {type(exc).__name__}: {exc}") from exc
+        hmin = self.evaluate(ctx.x, ctx.k, ctx.t, self.values)
+        vals = self.values.tolist()
+        flags = [v <= hmin + margin for v, margin in zip(vals, self._margins, strict=True)]
+        self.imposed[:] = flags
+        piece = None
+        try:
+            for (A, lo, hi), piece, h, on in zip(self._views, self.pieces, vals, flags,
+                                                 strict=True):
+                piece.fill_rows(ctx, h, on, self, A, lo, hi)
+        except PcbfError:
+            raise
+        except Exception as exc:
+            assert piece is not None
+            raise ModelError(piece.name, f"row raised {type(exc).__name__}: {exc}") from exc

@@ -53,6 +53,8 @@ class StepContext:
         fx: Drift f(x), shape (n,).
         gx: Input matrix g(x), shape (n, m).
         z: Last QP solution (u, k̇), shape (n_z,); valid after a solve.
+        xs: ``x`` as a list of Python floats (cheaper than NumPy scalars in scalar code).
+        ks: ``k`` as a list of Python floats.
     """
 
     def __init__(self, layout: Layout, dt: float) -> None:
@@ -64,6 +66,22 @@ class StepContext:
         self.fx = np.zeros(layout.n_x)
         self.gx = np.zeros((layout.n_x, layout.n_u))
         self.z = np.zeros(layout.n_z)
+        self.xs: list[float] = [0.0] * layout.n_x
+        self.ks: list[float] = [0.0] * layout.n_k
+
+    def load(self, x: FloatArray, k: FloatArray, t: float) -> None:
+        """Set the step's point (x, k, t), keeping the list copies in sync.
+
+        Args:
+            x: State, shape (n,).
+            k: Parameter, shape (n_k,).
+            t: Time [s].
+        """
+        self.x[:] = x
+        self.k[:] = k
+        self.t = t
+        self.xs = self.x.tolist()
+        self.ks = self.k.tolist()
 
 
 class RowBlock(ABC):

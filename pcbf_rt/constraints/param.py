@@ -59,13 +59,13 @@ class ParamConstraint(ABC):
             alpha: Class-K function α_ρ.
             A: Rows, shape (n_rows, n_z); only k̇ columns may be written.
             lo: Lower bounds, shape (n_rows,).
-            hi: Upper bounds, shape (n_rows,).
+            hi: Upper bounds, shape (n_rows,); +inf from bind time, rows that need another
+                upper bound write it.
         """
         k, t = ctx.k, ctx.t
         A[0, ctx.layout.n_u:] = self.grad_k(k, t)
         a = alpha.gamma * rho if type(alpha) is Linear else alpha(rho)
         lo[0] = -self.grad_t(k, t) - a + self.sampled_margin * ctx.dt
-        hi[0] = INF
 
 
 class ScalarParamConstraint(ParamConstraint):
@@ -162,8 +162,15 @@ class ParamRows(RowBlock):
 
     def evaluate(self, k: FloatArray, t: float, out: FloatArray) -> float:
         """Write every ρ_i(k, t) into ``out`` and return the minimum (+inf if none)."""
-        for i, c in enumerate(self.constraints):
-            out[i] = _guarded(c, "value", c.value, k, t)
+        c = None
+        try:
+            for i, c in enumerate(self.constraints):
+                out[i] = c.value(k, t)
+        except PcbfError:
+            raise
+        except Exception as exc:  # library and user constraints alike are reported by name
+            assert c is not None
+            raise ModelError(c.name, f"value raised {type(exc).__name__}: {exc}") from exc
         if out.size and not all_finite(out):
             bad = int(np.flatnonzero(~np.isfinite(out))[0])
             raise ModelError(self.constraints[bad].name, f"value is not finite ({out[bad]})")
@@ -173,25 +180,30 @@ class ParamRows(RowBlock):
         """Evaluate every ρ_i and fill its rows."""
         vals = self.values
         self.evaluate(ctx.k, ctx.t, vals)
-        for i, c in enumerate(self.constraints):
-            A, lo, hi = self._views[i]
-            _guarded(c, "row", c.fill_rows, ctx, float(vals[i]), self.alpha, A, lo, hi)
+        alpha = self.alpha
+        c = None
+        try:
+            for (A, lo, hi), c, rho in zip(self._views, self.constraints, vals.tolist(),
+                                           strict=True):
+                c.fill_rows(ctx, rho, alpha, A, lo, hi)
+        except PcbfError:
+            raise
+        except Exception as exc:
+            assert c is not None
+            raise ModelError(c.name, f"row raised {type(exc).__name__}: {exc}") from exc
 
     def guard_margin(self, k: FloatArray, t: float) -> float:
         """Return min_i ρ_i(k, t) (+inf without constraints)."""
         best = INF
-        for c in self.constraints:
-            v = _guarded(c, "value", c.value, k, t)
-            if not v >= best:  # also catches NaN: a NaN margin fails the guard
-                best = v if v == v else -INF
+        c = None
+        try:
+            for c in self.constraints:
+                v = c.value(k, t)
+                if not v >= best:  # also catches NaN: a NaN margin fails the guard
+                    best = v if v == v else -INF
+        except PcbfError:
+            raise
+        except Exception as exc:
+            assert c is not None
+            raise ModelError(c.name, f"value raised {type(exc).__name__}: {exc}") from exc
         return best
-
-
-def _guarded(c: ParamConstraint, what: str, fn: Callable[..., Any], *args: Any) -> Any:
-    """Call ``fn`` and report any non-library exception as a ModelError naming ``c``."""
-    try:
-        return fn(*args)
-    except PcbfError:
-        raise
-    except Exception as exc:  # library and user constraints alike are reported by name
-        raise ModelError(c.name, f"{what} raised {type(exc).__name__}: {exc}") from exc

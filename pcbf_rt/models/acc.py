@@ -111,13 +111,12 @@ class StoppingPiece(BarrierPiece):
     def fill_rows(self, ctx: StepContext, h: float, imposed: bool, group: MinBarrier,
                   A: FloatArray, lo: FloatArray, hi: FloatArray) -> None:
         """Sampled-data row on h̃0 = h0 − ½v·dt with the chord of −½dt·u² (module doc)."""
-        hi[0] = INF
         if not imposed:
             lo[0] = -INF
             self.row_lo = -INF
             return
         alpha = group.alpha
-        dt, v, v0 = ctx.dt, float(ctx.x[1]), float(ctx.k[1])
+        dt, v, v0 = ctx.dt, ctx.xs[1], ctx.ks[1]
         u_lo = max(self.box.u_min, -v / dt)
         if group.is_imposed(self.speed):
             u_lo = max(u_lo, -_alpha(alpha, v))
@@ -155,8 +154,6 @@ class SpeedPiece(BarrierPiece):
         """Row 0: u ≥ −α(v) when imposed; row 1: u ≥ −v/dt always."""
         A[0, 0] = 1.0
         A[1, 0] = 1.0
-        hi[0] = INF
-        hi[1] = INF
         lo[0] = -_alpha(group.alpha, h) if imposed else -INF
         lo[1] = -h / ctx.dt
 
@@ -182,13 +179,12 @@ class BehindPiece(BarrierPiece):
     def fill_rows(self, ctx: StepContext, h: float, imposed: bool, group: MinBarrier,
                   A: FloatArray, lo: FloatArray, hi: FloatArray) -> None:
         """Exact sampled-data row."""
-        hi[0] = INF
         if not imposed:
             lo[0] = -INF
             return
         A[0, 0] = 0.5 * ctx.dt
         A[0, 1] = -1.0
-        lo[0] = -float(ctx.x[1]) - _alpha(group.alpha, h)
+        lo[0] = -ctx.xs[1] - _alpha(group.alpha, h)
 
 
 class LeaderConstraint(ParamConstraint):
@@ -224,14 +220,13 @@ class LeaderConstraint(ParamConstraint):
         rounding noise of a few ulp(|d|) (measured −1e-12 at d ≈ 200 m). The reserve keeps the
         computed ρ1 ≥ 0; it is ≈ 1e-12 m/s at d = 20 m, far below anything physical.
         """
-        dt, t, v0 = ctx.dt, ctx.t, float(ctx.k[1])
+        dt, t, v0 = ctx.dt, ctx.t, ctx.ks[1]
         d_now, d_next = self.leader.value(t), self.leader.value(t + dt)
         step_speed = (d_next - d_now) / dt
-        scale = max(abs(d_now), abs(d_next), abs(float(ctx.k[0])) + 0.5 * v0 * v0)
+        scale = max(abs(d_now), abs(d_next), abs(ctx.ks[0]) + 0.5 * v0 * v0)
         A[0, 1] = -1.0
         A[0, 2] = -v0
         self.row_lo = lo[0] = -step_speed - _alpha(alpha, rho) + 8.0 * math.ulp(scale) / dt
-        hi[0] = INF
 
 
 class StoppingCut(RowBlock):
@@ -258,7 +253,6 @@ class StoppingCut(RowBlock):
         """Bind and write the constant coefficient."""
         super().bind(A, lo, hi)
         A[0, 0] = -1.0
-        hi[0] = INF
 
     def fill(self, ctx: StepContext) -> None:
         """Refresh the bound; −inf when h0 is not imposed or c ≤ 0 (outside the safe set)."""
