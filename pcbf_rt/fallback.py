@@ -20,7 +20,6 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
-from scipy.optimize import linprog
 
 from pcbf_rt.backends.base import Backend, QpStatus, SolverOptions, make_backend
 from pcbf_rt.compiler import CompiledQP
@@ -110,6 +109,8 @@ class Fallback:
         return self._z, self._slack_qp.slack(solver.z), solver.iterations, StepStatus.RELAXED
 
     def _hold(self, t: float, why: str) -> tuple[FloatArray, float, int, StepStatus]:
+        from scipy.optimize import linprog  # rare path; keeps import time of the CLI low
+
         qp = self.qp
         m = qp.layout.n_u
         rows = self._barrier_rows[np.isfinite(qp.lo[self._barrier_rows])]

@@ -77,7 +77,7 @@ class SafetyFilter:
                 whatever the main backend: a failure is not retried with the solver that just
                 failed, and on this degenerate QP (many slacks at their bound, a large linear
                 penalty) OSQP and ProxSuite were measured failing cold on 4 % and 3 % of the
-                steps of a replay, DAQP and PIQP on none.
+                steps of a replay and PIQP on some, DAQP on none.
             deadline: Per-call solver time budget [s]; a call whose solves take longer is
                 reported (``StepRecord.deadline_missed``). Solvers that support a time
                 limit (DAQP, OSQP) also get it, unless ``solver_options`` sets one.

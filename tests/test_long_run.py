@@ -10,7 +10,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-import long_run  # noqa: E402
+import long_run
 
 
 def test_ten_thousand_calls_no_growth_no_drift_in_k() -> None:

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import qpsolvers
 
+from pcbf_rt.backends._quiet import SilencedOutput
 from pcbf_rt.backends.base import Backend, QpStatus
 from pcbf_rt.compiler import QpData
 from pcbf_rt.errors import BackendError
@@ -29,7 +30,8 @@ class QpsolversBackend(Backend):
         self.name = f"qpsolvers:{solver_name}"
 
     def _setup(self, qp: QpData) -> None:
-        pass
+        # some solvers print from C on every call (OSQP's polishing notice, HiGHS' banner)
+        self._quiet = SilencedOutput((1,), self.options.quiet)
 
     def _solve(self) -> QpStatus:
         qp = self.qp
@@ -39,7 +41,7 @@ class QpsolversBackend(Backend):
         G = np.vstack([qp.A[up], -qp.A[dn]])
         h = np.concatenate([qp.hi[up], -qp.lo[dn]])
         problem = qpsolvers.Problem(qp.P, qp.q, G, h)
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), self._quiet:
             # qpsolvers warns on every call (dense→sparse conversions, OSQP's raise_error
             # default, solver statuses); the outcome is reported through the status instead
             warnings.simplefilter("ignore")
