@@ -40,6 +40,8 @@ class Trajectory:
         solve_us: Solver wall time per step in [µs] (NaN in the last row).
         slack: Slack used per step (0 unless relaxed).
         guard_scale: Fraction of the k-step kept by the guard.
+        deadline_missed: Whether the step missed its iteration/time budget (False last row).
+        iterations: Solver iterations of the step, all solves summed (0 in the last row).
         reports: Numbers reported by row blocks (LMI eigenvalues, …), shape (N+1, n_reports)
             (NaN in the last row).
         state_names: Names of x's columns.
@@ -63,6 +65,8 @@ class Trajectory:
     solve_us: FloatArray
     slack: FloatArray
     guard_scale: FloatArray
+    deadline_missed: np.ndarray
+    iterations: np.ndarray
     reports: FloatArray
     state_names: tuple[str, ...]
     param_names: tuple[str, ...]
@@ -139,6 +143,7 @@ def simulate(
         u_ref=np.full((N, m), nan), u=np.full((N, m), nan), kdot=np.full((N, n_kd), nan),
         pieces=np.full((N, n_pieces), nan), h=np.full(N, nan), rho=np.full((N, n_rho), nan),
         status=[""] * N, solve_us=np.full(N, nan), slack=np.zeros(N), guard_scale=np.ones(N),
+        deadline_missed=np.zeros(N, dtype=bool), iterations=np.zeros(N, dtype=np.int64),
         reports=np.full((N, len(flt.report_names)), nan),
         state_names=tuple(problem.state_names or ()),
         param_names=tuple(problem.param_names or ()),
@@ -165,6 +170,8 @@ def simulate(
         traj.solve_us[i] = rec.solve_time * 1e6
         traj.slack[i] = rec.slack
         traj.guard_scale[i] = rec.guard_scale
+        traj.deadline_missed[i] = rec.deadline_missed
+        traj.iterations[i] = rec.iterations
         traj.reports[i] = rec.reports
         x = rk4_step(plant, t, x, u, dt)
         if progress is not None:
