@@ -7,6 +7,7 @@ flt.last                 # StepRecord of that call
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import replace
@@ -98,10 +99,14 @@ class SafetyFilter:
         self.dt = float(dt)
         space = problem.space
         self.layout = Layout(problem.n_x, problem.n_u, space.dim, space.tangent_dim)
-        self.barrier = MinBarrier(problem.barrier, problem.alpha_fn)
-        self.rho_rows = ParamRows(problem.rho, problem.alpha_rho_fn)
+        # Blocks are bound to this filter's buffers and pieces may keep per-step state, so the
+        # filter compiles its own copy (one deepcopy keeps cross-references between pieces,
+        # constraints and blocks): two filters of one Problem never share rows.
+        pieces, rho, extra = copy.deepcopy((problem.barrier, problem.rho, problem.blocks))
+        self.barrier = MinBarrier(pieces, problem.alpha_fn)
+        self.rho_rows = ParamRows(rho, problem.alpha_rho_fn)
         blocks: list[RowBlock] = [InputRows(problem.inputs), self.barrier, self.rho_rows,
-                                  *problem.blocks]
+                                  *extra]
         self.qp = CompiledQP(self.layout, blocks, problem.W, problem.mu, problem.V)
         self._guarded = [b for b in blocks if type(b).guard_margin is not RowBlock.guard_margin]
         self._refining = [b for b in blocks if type(b).refine is not RowBlock.refine]
@@ -141,6 +146,22 @@ class SafetyFilter:
         self.last: StepRecord | None = None
 
     # ------------------------------------------------------------------ state
+    @property
+    def blocks(self) -> tuple[RowBlock, ...]:
+        """The compiled row blocks of this filter, in row order (the filter's own copies)."""
+        return self.qp.blocks
+
+    def block(self, name: str) -> RowBlock:
+        """The compiled row block called ``name`` (e.g. ``"lmi"``, ``"barrier"``, ``"rho"``).
+
+        Raises:
+            KeyError: Naming the allowed block names.
+        """
+        for b in self.qp.blocks:
+            if b.name == name:
+                return b
+        raise KeyError(f"no block {name!r}; blocks: {', '.join(b.name for b in self.qp.blocks)}")
+
     @property
     def k(self) -> FloatArray:
         """Current parameter (a copy), shape (n_k,)."""

@@ -225,3 +225,17 @@ def test_reset_restores_initial_behaviour() -> None:
         assert np.array_equal(ua, ub) and np.array_equal(ka, kb)
     flt.reset([0.0, 2.0])
     assert np.array_equal(flt.k, [0.0, 2.0])
+
+
+def test_two_filters_of_one_problem_do_not_share_rows() -> None:
+    """Blocks bind to their filter's buffers: each filter compiles its own copy."""
+    from pcbf_rt.models import lmi
+
+    for problem in (acc.make_problem(acc.SCENARIOS["sudden_stop"].leader), lmi.make_problem()):
+        alone = SafetyFilter(problem, dt=0.01)
+        a, b = SafetyFilter(problem, dt=0.01), SafetyFilter(problem, dt=0.01)
+        x = np.zeros(problem.n_x)
+        for i in range(50):
+            ua = a(x, [1.0], i * 0.01)
+            b(x + 0.1, [-1.0], i * 0.01)  # interleaved calls on a different state
+            assert np.array_equal(ua, alone(x, [1.0], i * 0.01))

@@ -34,7 +34,9 @@ class DaqpBackend(Backend):
             raise RuntimeError(f"daqp setup returned exit flag {flag}")
         settings = model.settings
         settings["iter_limit"] = self.options.max_iter
-        settings["primal_tol"] = min(1e-9, self.options.eps)
+        # 1e-9 made DAQP cycle (exit −2) on the nearly parallel LMI refinement cuts; 1e-8
+        # solved the same QPs (measured, docs/lmi.md)
+        settings["primal_tol"] = 1e-8
         if self.options.time_limit > 0:
             settings["time_limit"] = self.options.time_limit
         model.settings = settings
