@@ -10,8 +10,10 @@ tolerances (1e-6…1e-8) hit the iteration limit on a third of the steps whateve
 adaptive-rho interval. ADMM to a loose tolerance (1e-3) followed by *polishing* (an exact
 solve on the detected active set) converged on every step and matched the exact solution to
 1e-12. So: loose ADMM + polishing; when polishing does not succeed (no active set found, or
-the polished point is rejected) the step is re-solved warm at the tight tolerance
-``SolverOptions.eps``. Ruiz scaling is off: it made ADMM slower on these rows (max 3,250 vs 825
+the polished point is rejected) ADMM continues warm at a 100× tighter tolerance and polishes
+again, down to ``SolverOptions.eps``. On the LMI example's nearly parallel refinement cuts
+polishing still fails often: 60 of 250 steps (dt = 0.01) end in the slack fallback, against
+100 when the fallback was a single tight ADMM solve — use DAQP or PIQP for LMI problems. Ruiz scaling is off: it made ADMM slower on these rows (max 3,250 vs 825
 iterations). OSQP prints "Polishing not needed" from C even when not verbose; file descriptor
 1 is redirected to /dev/null around each solve (≈ 0.7 µs) so a control loop's stdout stays
 clean.
@@ -73,14 +75,18 @@ class OsqpBackend(Backend):
             res = solver.solve(raise_error=False)
         iterations = int(res.info.iter)
         status = _STATUS.get(int(res.info.status_val), QpStatus.ERROR)
-        if status is QpStatus.SOLVED and int(res.info.status_polish) != 1:
-            eps = self.options.eps
-            solver.update_settings(eps_abs=eps, eps_rel=eps, polishing=False)
+        eps = self._loose
+        while (status is QpStatus.SOLVED and int(res.info.status_polish) != 1
+               and eps > self.options.eps):
+            # tighten ADMM and polish again: a better iterate identifies the active set
+            eps = max(eps * 1e-2, self.options.eps)
+            solver.update_settings(eps_abs=eps, eps_rel=eps)
             with self._quiet:
                 res = solver.solve(raise_error=False)
-            solver.update_settings(eps_abs=self._loose, eps_rel=self._loose, polishing=True)
             iterations += int(res.info.iter)
             status = _STATUS.get(int(res.info.status_val), QpStatus.ERROR)
+        if eps != self._loose:
+            solver.update_settings(eps_abs=self._loose, eps_rel=self._loose)
         self.iterations = iterations
         if status is QpStatus.SOLVED:
             self.z[:] = res.x
