@@ -2,8 +2,12 @@
 
 Every signal has ``value(t)`` and ``rate(t)`` (the exact time derivative of the same
 definition; right derivative at kinks). Leader profiles must be non-decreasing (the paper's
-§4.1 rule 3 and the time-varying ρ remark of §3 need ḋ ≥ 0); :meth:`Signal.check_monotone`
+§4.1 rule 3 and the time-varying ρ remark of §3 need ḋ ≥ 0); :func:`leader_is_monotone`
 verifies it.
+
+Configs describe signals as data (a ``kind`` plus its keys, see ``docs/cli.md``);
+:func:`from_config` turns such a validated description into a signal. The leader kinds are
+:data:`LEADER_KINDS`, the reference-input kinds :data:`REFERENCE_KINDS`.
 """
 
 from __future__ import annotations
@@ -11,8 +15,9 @@ from __future__ import annotations
 import bisect
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from pcbf_rt.errors import ProblemError
 
@@ -144,10 +149,11 @@ class SinusoidRamp(Signal):
         return self.speed + self.amplitude * self.omega * math.cos(self.omega * t)
 
     def min_rate(self, t_end: float) -> float:
-        """Exact minimum over [0, t_end]."""
-        if abs(self.omega) * t_end >= math.pi:
-            return self.speed - abs(self.amplitude * self.omega)
-        return super().min_rate(t_end)
+        """Exact minimum over [0, t_end]: speed + c·min cos(|ω|t) with c = amplitude·omega."""
+        c = self.amplitude * self.omega
+        if c <= 0.0:
+            return self.speed + c  # at t = 0, where cos = 1
+        return self.speed + c * math.cos(min(abs(self.omega) * t_end, math.pi))
 
 
 @dataclass(frozen=True)
@@ -233,3 +239,74 @@ def leader_is_monotone(signal: Signal, t_end: float) -> bool:
 def piecewise_linear(times: Sequence[float], values: Sequence[float]) -> PiecewiseLinear:
     """Convenience constructor taking any sequences."""
     return PiecewiseLinear(tuple(float(t) for t in times), tuple(float(v) for v in values))
+
+
+def _floats(values: Any) -> tuple[float, ...]:
+    return tuple(float(v) for v in values)
+
+
+_LEADER_BUILDERS: dict[str, Callable[[Mapping[str, Any]], Signal]] = {
+    "constant": lambda p: Constant(float(p["position"])),
+    "linear": lambda p: Linear(float(p["start"]), float(p["speed"])),
+    "piecewise_linear": lambda p: PiecewiseLinear(_floats(p["times"]), _floats(p["positions"])),
+    "sinusoid": lambda p: SinusoidRamp(float(p["d0"]), float(p["speed"]),
+                                       float(p["amplitude"]), float(p["omega"])),
+}
+_REFERENCE_BUILDERS: dict[str, Callable[[Mapping[str, Any]], Signal]] = {
+    "constant": lambda p: Constant(float(p["value"])),
+    "sinusoid": lambda p: SinusoidSum(float(p["offset"]), _floats(p["amplitudes"]),
+                                      _floats(p["omegas"]), _floats(p.get("phases") or ())),
+    "piecewise_constant": lambda p: PiecewiseConstant(_floats(p["times"]), _floats(p["values"])),
+}
+_BUILDERS = {"leader": _LEADER_BUILDERS, "reference": _REFERENCE_BUILDERS}
+
+LEADER_KINDS: tuple[str, ...] = tuple(_LEADER_BUILDERS)
+"""Config kinds of a leader position d(t) [m]:
+
+* ``constant`` {position}: d = position;
+* ``linear`` {start, speed}: d = start + speed·t;
+* ``piecewise_linear`` {times, positions}: linear through the knots, constant outside;
+* ``sinusoid`` {d0, speed, amplitude, omega}: d = d0 + speed·t + amplitude·sin(omega·t).
+"""
+REFERENCE_KINDS: tuple[str, ...] = tuple(_REFERENCE_BUILDERS)
+"""Config kinds of a reference input u_ref(t):
+
+* ``constant`` {value}: u_ref = value;
+* ``sinusoid`` {offset, amplitudes, omegas, phases?}: offset + Σ aᵢ cos(ωᵢ t + φᵢ);
+* ``piecewise_constant`` {times, values}: values[i] on [times[i], times[i+1]).
+"""
+ROLES: tuple[str, ...] = tuple(_BUILDERS)
+"""Signal roles a config can describe: ``leader`` and ``reference``."""
+
+
+def from_config(role: str, data: Mapping[str, Any]) -> Signal:
+    """Build a signal from its config description.
+
+    ḋ (``rate``) comes exactly from the same definition, so a leader described once gives both
+    the position used by ρ1 and the speed used by its rows.
+
+    Args:
+        role: ``"leader"`` or ``"reference"`` (the kinds differ per role).
+        data: Mapping with ``kind`` and that kind's keys (see :data:`LEADER_KINDS`,
+            :data:`REFERENCE_KINDS`); values already type-checked (``pcbf_rt.config``).
+
+    Returns:
+        The signal.
+
+    Raises:
+        ProblemError: For an unknown role or kind, a missing key, or inconsistent knots.
+    """
+    builders = _BUILDERS.get(role)
+    if builders is None:
+        raise ProblemError(f"unknown signal role {role!r}; allowed: {', '.join(ROLES)}")
+    kind = data.get("kind")
+    build = builders.get(kind) if isinstance(kind, str) else None
+    if build is None:
+        raise ProblemError(f"unknown {role} signal kind {kind!r}; allowed: "
+                           f"{', '.join(builders)}")
+    try:
+        return build(data)
+    except KeyError as exc:
+        raise ProblemError(f"{role} signal of kind {kind!r} needs key {exc.args[0]!r}") from None
+    except (TypeError, ValueError) as exc:
+        raise ProblemError(f"{role} signal of kind {kind!r}: {exc}") from None
