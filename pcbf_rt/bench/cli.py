@@ -1,0 +1,178 @@
+"""Command line of the harness (reference in ``docs/benchmarks.md``).
+
+``pcbf-rt bench …``, ``python benchmarks/bench.py …`` and ``python -m pcbf_rt.bench …`` take
+the same options.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+NOTES = [
+    "- `pcbf_rt:<backend>` times `flt(x, u_ref, t)` of a compiled `SafetyFilter` (input "
+    "checks, rows, solve, answer verification, guard, StepRecord). `floor:daqp` is the same "
+    "QP hand-written for this one problem (`pcbf_rt/bench/hand_acc.py`, `hand_lmi.py`): the "
+    "same rows, warm `daqp.Model`, same guard, no checks or records. `qpsolvers:*` use the "
+    "hand-written rows with `qpsolvers.solve_qp` set up from scratch every call (tolerances "
+    "as pcbf_rt's qpsolvers backend maps eps = 1e-9). `cvxpy:*` re-solve a parametrised "
+    "(DPP) problem with `warm_start=True` and cvxpy's default solver settings: for the "
+    "adaptive cruise the QP (rows at −∞ get the stand-in −1e6), for the LMI example the "
+    "three LMIs as exact PSD constraints. `sdp:*` is the library's exact-SDP reference "
+    "filter (`pcbf_rt.sdp.exact_filter`).",
+    "- OSQP and `OSQP_ALGEBRA_BACKEND`: without it, every `osqp.OSQP()` (which "
+    "`qpsolvers.solve_qp` and cvxpy create per call) first tries to import the CUDA and MKL "
+    "algebra builds and fails. A user does not set it, so `qpsolvers:osqp` and "
+    "`cvxpy:OSQP` are measured without it (what users would write); the `:builtin` variants "
+    "run in a separate process of the same repetition with `OSQP_ALGEBRA_BACKEND=builtin` "
+    "to show the cost. pcbf_rt's own OSQP backend creates its solver once, so it is not "
+    "affected.",
+    "- `max abs Δu vs pcbf_rt:daqp` compares the closed-loop u sequences of the first "
+    "replays (each method drives its own loop from the same start). `max abs u − u_SDP` "
+    "(LMI) is measured on the same states: after each call of the method's own replay, "
+    "Clarabel solves the exact SDP on that step's data (same non-LMI rows, the LMIs as PSD "
+    "cones).",
+    "- Miss rates: fraction of calls longer than 1000 µs (1 kHz) and 100 µs (10 kHz). "
+    "Non-opt. = steps the library solved by its fallback (relaxed/hold); failed = calls "
+    "that raised (u = 0 applied).",
+]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the harness options to ``p`` (shared by the CLI subcommand and the script)."""
+    from pcbf_rt.bench.methods import all_names
+    from pcbf_rt.bench.scenarios import SCENARIO_NAMES
+
+    p.add_argument("--scenario", nargs="+", metavar="NAME",
+                   help=f"scenarios to replay (default: all): {', '.join(SCENARIO_NAMES)}")
+    p.add_argument("--method", nargs="+", metavar="NAME",
+                   help=f"methods to time (default: all of each scenario): "
+                        f"{', '.join(all_names())}")
+    p.add_argument("--repeat", type=int, default=1, metavar="N",
+                   help="repetitions, each in a fresh worker process (default 1)")
+    p.add_argument("--quick", action="store_true",
+                   help="about 30 s: one replay per method truncated to 300 steps, short "
+                        "warm-up, small scaling and allocation runs (not for publication)")
+    p.add_argument("--pin", type=int, metavar="CPU",
+                   help="pin worker processes to this CPU (os.sched_setaffinity)")
+    p.add_argument("--gc", choices=("on", "off"), default="on",
+                   help="garbage collector during timed replays (default on)")
+    p.add_argument("--calls", type=int, default=10_000, metavar="N",
+                   help="timed calls wanted per method and process (default 10000)")
+    p.add_argument("--budget", type=float, default=4.0, metavar="SECONDS",
+                   help="time cap per method and process; fewer whole replays if slower "
+                        "(default 4)")
+    p.add_argument("--warmup", type=int, default=200, metavar="STEPS",
+                   help="untimed warm-up steps per method (default 200)")
+    p.add_argument("--alloc", action="store_true",
+                   help="also run the tracemalloc check over --alloc-calls calls")
+    p.add_argument("--alloc-calls", type=int, default=100_000, metavar="N",
+                   help="calls of the allocation check (default 100000; 10000 with --quick)")
+    p.add_argument("--scaling", action="store_true",
+                   help="also run the scaling benchmark (dense backends against OSQP)")
+    p.add_argument("--extended", action="store_true",
+                   help="scaling: add sizes past the issue's ranges")
+    p.add_argument("--json", metavar="PATH", help="write the results document (JSON)")
+    p.add_argument("--markdown", metavar="PATH", help="write the Markdown report")
+    p.add_argument("--plot", metavar="PATH",
+                   help="write the latency ECDF PNG (and PATH-scaling.png with --scaling)")
+    p.add_argument("--out", metavar="DIR",
+                   help="write <date>-<machine>.json/.md/-latency.png (and -scaling.png) "
+                        "into DIR, e.g. benchmarks/results")
+    p.add_argument("--note", action="append", default=[], metavar="TEXT",
+                   help="a line recorded in the results (e.g. how the command was run)")
+    p.add_argument("--render", metavar="JSON",
+                   help="measure nothing: re-render the Markdown of a results file (to "
+                        "--markdown PATH or stdout)")
+
+
+def _clean(obj: Any) -> Any:
+    """JSON-safe copy: NaN/inf → None, NumPy scalars → Python."""
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def run_from_args(args: argparse.Namespace, out: IO[str], err: IO[str],
+                  argv: Sequence[str]) -> int:
+    """Run the harness for parsed ``args``; returns the exit code (0 ok, 2 bad request)."""
+    from pcbf_rt.bench import machine, report
+    from pcbf_rt.bench.runner import BenchError, Settings, run
+    from pcbf_rt.bench.scenarios import SCENARIO_NAMES
+
+    if args.render:
+        doc = json.loads(Path(args.render).read_text())
+        text = report.markdown(doc)
+        if args.markdown:
+            Path(args.markdown).write_text(text)
+        else:
+            print(text, file=out)
+        return 0
+    s = Settings(scenarios=list(args.scenario or SCENARIO_NAMES), methods=args.method,
+                 repeat=args.repeat, quick=args.quick, pin=args.pin, gc=args.gc == "on",
+                 alloc=args.alloc, alloc_calls=args.alloc_calls, scaling=args.scaling,
+                 extended=args.extended, min_calls=args.calls, budget=args.budget,
+                 warmup=args.warmup, argv=list(argv))
+    wants_plot = args.plot is not None or args.out is not None
+    if wants_plot:
+        import importlib.util
+
+        if importlib.util.find_spec("matplotlib") is None:
+            print("pcbf-rt bench: error: figures need matplotlib (pip install "
+                  "'pcbf_rt[plot]')", file=err)
+            return 2
+    try:
+        outcome = run(s, err)
+    except BenchError as exc:
+        print(f"pcbf-rt bench: error: {exc}", file=err)
+        return 2
+    doc, raw = outcome
+    doc["notes"] = [*NOTES, *(f"- {n}" for n in args.note)]
+    paths: dict[str, Path] = {}
+    if args.out:
+        stem = Path(args.out) / f"{time.strftime('%Y-%m-%d')}-{machine.slug(doc['machine'])}"
+        stem.parent.mkdir(parents=True, exist_ok=True)
+        paths = {"json": stem.with_suffix(".json"), "markdown": stem.with_suffix(".md"),
+                 "plot": Path(f"{stem}-latency.png")}
+    for key in ("json", "markdown", "plot"):
+        if getattr(args, key):
+            paths[key] = Path(getattr(args, key))
+    if "plot" in paths:
+        report.ecdf_figure(doc, paths["plot"], raw)
+        if doc.get("scaling"):
+            base = str(paths["plot"]).removesuffix(".png").removesuffix("-latency")
+            paths["scaling_plot"] = Path(f"{base}-scaling.png")
+            report.scaling_figure(doc, paths["scaling_plot"])
+    text = report.markdown(_clean(doc))
+    if "json" in paths:
+        paths["json"].write_text(json.dumps(_clean(doc), indent=1) + "\n")
+    if "markdown" in paths:
+        paths["markdown"].write_text(text)
+    print(text, file=out)
+    for path in paths.values():
+        print(f"wrote {path}", file=err)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``python -m pcbf_rt.bench`` and ``benchmarks/bench.py``."""
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    parser = argparse.ArgumentParser(prog="pcbf-rt bench", description="Latency benchmark "
+                                     "harness (see docs/benchmarks.md).")
+    add_arguments(parser)
+    args = parser.parse_args(args_list)
+    return run_from_args(args, sys.stdout, sys.stderr, ["pcbf-rt", "bench", *args_list])

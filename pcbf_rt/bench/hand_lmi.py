@@ -1,0 +1,303 @@
+"""The LMI example (paper §4.2) written by hand: the cut-QP floor and the user-written SDP.
+
+The same QP :func:`pcbf_rt.models.lmi.make_problem` compiles, with every number computed
+inline in plain Python floats for this one problem. z = (u, ḃ, Ṗ11, Ṗ12, Ṗ22, K̇1, K̇2), 41 rows:
+
+* row 0: u ∈ [−1, 1];
+* row 1: the sampled-data barrier row of h = b − ½xᵀPx (see ``pcbf_rt.models.lmi``);
+* rows 2–13, 14–25, 26–37: R1 = −P(A − BK) − (A − BK)ᵀP, R2 = P − 2b KᵀK, R3 = P − diag(2b, 0),
+  each with its two eigen-cuts ξᵀ(Σ_l ∂R/∂k_l k̇_l)ξ ≥ −γ_R λ(R) and ten refinement rows parked at
+  −∞, filled while λ_min(Ṙ(k̇*) + γ_R R) < −1e-6 (up to ten re-solves);
+* rows 38–40: |Ṗ_l| ≤ κ;
+
+with ∂R/∂k written out analytically, 2×2 eigen-decompositions in closed form, the Euler step
+k⁺ = k + dt·k̇ and the sample-exact guard on λ_min(R_i(k⁺)). :class:`LmiFloor` solves with one
+warm ``daqp.Model`` (``floor:daqp``), :class:`LmiQpsolvers` with ``qpsolvers.solve_qp`` from
+scratch (``qpsolvers:<solver>``, every refinement round again), and :class:`LmiCvxpy`
+imposes the three LMIs as exact PSD constraints in a parametrised cvxpy problem
+(``cvxpy:<solver>``, the "what a user writes for the exact SDP" baseline, no cuts).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from pcbf_rt.bench.hand_acc import qpsolvers_tolerances, solve_qp_rows
+from pcbf_rt.constraints.base import FloatArray
+
+_NINF = -math.inf
+_TOL = 1e-6
+_GUARD_TOL = 1e-12
+_STARTS = (2, 14, 26)
+_N_REFINE = 10
+Sym = tuple[float, float, float]
+
+
+def _eig(m11: float, m12: float, m22: float) -> tuple[float, float, float, float, float]:
+    """(λ_min, λ_max, c, s, ·): eigenvalues with ξ_min = (−s, c), ξ_max = (c, s) (as sym_eig)."""
+    mean, half = 0.5 * (m11 + m22), 0.5 * (m11 - m22)
+    rad = math.hypot(half, m12)
+    theta = 0.5 * math.atan2(m12, half)
+    return mean - rad, mean + rad, math.cos(theta), math.sin(theta), rad
+
+
+def _lmis(k: list[float]) -> tuple[Sym, Sym, Sym]:
+    """R1, R2, R3 at k as (m11, m12, m22)."""
+    b, p1, p2, p3, k1, k2 = k
+    return ((2.0 * p2 * k1, p3 * k1 + p2 * k2 - p1, 2.0 * (p3 * k2 - p2)),
+            (p1 - 2.0 * b * k1 * k1, p2 - 2.0 * b * k1 * k2, p3 - 2.0 * b * k2 * k2),
+            (p1 - 2.0 * b, p2, p3))
+
+
+def _cut(i: int, k: list[float], c1: float, c2: float) -> tuple[float, ...]:
+    """Coefficients ξᵀ ∂R_i/∂k_l ξ (l = b, P11, P12, P22, K1, K2) for ξ = (c1, c2)."""
+    b, _, p2, p3, k1, k2 = k
+    s11, s12, s22 = c1 * c1, 2.0 * c1 * c2, c2 * c2
+    if i == 0:
+        return (0.0, -s12, 2.0 * k1 * s11 + k2 * s12 - 2.0 * s22, k1 * s12 + 2.0 * k2 * s22,
+                2.0 * p2 * s11 + p3 * s12, p2 * s12 + 2.0 * p3 * s22)
+    if i == 1:
+        return (-2.0 * (k1 * k1 * s11 + k1 * k2 * s12 + k2 * k2 * s22), s11, s12, s22,
+                -2.0 * b * (2.0 * k1 * s11 + k2 * s12), -2.0 * b * (k1 * s12 + 2.0 * k2 * s22))
+    return (-2.0 * s11, s11, s12, s22, 0.0, 0.0)
+
+
+def _rate(i: int, k: list[float], kd: list[float], g: float, R: Sym) -> Sym:
+    """M = Ṙ_i(k̇) + γ_R R_i as (m11, m12, m22)."""
+    b, _, p2, p3, k1, k2 = k
+    db, dp1, dp2, dp3, dk1, dk2 = kd
+    r11, r12, r22 = R
+    if i == 0:
+        return (g * r11 + 2.0 * k1 * dp2 + 2.0 * p2 * dk1,
+                g * r12 - dp1 + k2 * dp2 + k1 * dp3 + p3 * dk1 + p2 * dk2,
+                g * r22 - 2.0 * dp2 + 2.0 * k2 * dp3 + 2.0 * p3 * dk2)
+    if i == 1:
+        return (g * r11 - 2.0 * k1 * k1 * db + dp1 - 4.0 * b * k1 * dk1,
+                g * r12 - 2.0 * k1 * k2 * db + dp2 - 2.0 * b * (k2 * dk1 + k1 * dk2),
+                g * r22 - 2.0 * k2 * k2 * db + dp3 - 4.0 * b * k2 * dk2)
+    return (g * r11 - 2.0 * db + dp1, g * r12 + dp2, g * r22 + dp3)
+
+
+class LmiHand:
+    """Inline rows, refinement cuts and guarded k-update of the §4.2 cut QP.
+
+    Attributes:
+        A: Rows, shape (41, 7).
+        lo: Lower bounds, shape (41,).
+        hi: Upper bounds, shape (41,).
+        q: Linear cost, shape (7,).
+        H: Hessian 2·diag(1, μ, …, μ).
+    """
+
+    def __init__(self, dt: float, k0: FloatArray, *, mu: float = 0.2, gamma_h: float = 5.0,
+                 gamma_R: float = 5.0, kappa: float = 5.0, refine: bool = True) -> None:
+        """Allocate the rows once; ``k0`` = (b, P11, P12, P22, K1, K2)."""
+        self.dt, self.gh, self.gR, self.kappa, self.refine = dt, gamma_h, gamma_R, kappa, refine
+        self.k0 = [float(v) for v in k0]
+        self.H = np.diag([2.0] + [2.0 * mu] * 6)
+        self.A = np.zeros((41, 7))
+        self.lo = np.full(41, _NINF)
+        self.hi = np.full(41, math.inf)
+        self.A[0, 0], self.lo[0], self.hi[0] = 1.0, -1.0, 1.0
+        self.A[1, 1] = 1.0
+        for i in range(3):
+            self.A[38 + i, 2 + i] = 1.0
+        self.lo[38:41], self.hi[38:41] = -kappa, kappa
+        self.q = np.zeros(7)
+        self.used = [0, 0, 0]
+        self.R: tuple[Sym, Sym, Sym] = _lmis(self.k0)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to k0."""
+        self.k = list(self.k0)
+
+    def fill(self, x: FloatArray, u_ref: float) -> None:
+        """Barrier row, eigen-cuts, parked refinement rows, q."""
+        x1, x2 = x.tolist()
+        k, dt, A, lo = self.k, self.dt, self.A, self.lo
+        b, p1, p2, p3 = k[0], k[1], k[2], k[3]
+        h = b - 0.5 * (p1 * x1 * x1 + 2.0 * p2 * x1 * x2 + p3 * x2 * x2)
+        a0, a1 = x1 + dt * x2, x2
+        f0, f1 = 0.5 * dt * dt, dt
+        aPa = (a0 * p1 + a1 * p2) * a0 + (a0 * p2 + a1 * p3) * a1
+        aPf = (a0 * p1 + a1 * p2) * f0 + (a0 * p2 + a1 * p3) * f1
+        fPf = (f0 * p1 + f1 * p2) * f0 + (f0 * p2 + f1 * p3) * f1
+        A[1, 0] = -aPf / dt
+        A[1, 2:5] = (-0.5 * (a0 * a0 + f0 * f0), -(a0 * a1 + f0 * f1), -0.5 * (a1 * a1 + f1 * f1))
+        w1 = abs(a0 * f0) + abs(a0 * f1 + a1 * f0) + abs(a1 * f1)
+        lo[1] = (h - b - dt * (self.gh * h) + 0.5 * aPa + 0.5 * fPf) / dt + self.kappa * w1
+        self.R = R = _lmis(k)
+        g = self.gR
+        for i, start in enumerate(_STARTS):
+            w0, w1_, c, s, _ = _eig(*R[i])
+            A[start, 1:] = _cut(i, k, -s, c)
+            A[start + 1, 1:] = _cut(i, k, c, s)
+            lo[start], lo[start + 1] = -g * w0, -g * w1_
+            used = self.used[i]
+            if used:
+                A[start + 2:start + 2 + used] = 0.0
+                lo[start + 2:start + 2 + used] = _NINF
+                self.used[i] = 0
+        self.q[0] = -2.0 * u_ref
+
+    def add_cuts(self, z: FloatArray) -> bool:
+        """Refinement: the cut of λ_min(Ṙ(k̇*) + γ_R R) for every LMI where it is < −tol."""
+        kd = z[1:].tolist()
+        k, g, R = self.k, self.gR, self.R
+        changed = False
+        for i, start in enumerate(_STARTS):
+            used = self.used[i]
+            if used >= _N_REFINE:
+                continue
+            w0, _, c, s, _ = _eig(*_rate(i, k, kd, g, R[i]))
+            if w0 >= -_TOL:
+                continue
+            z1, z2 = -s, c
+            r11, r12, r22 = R[i]
+            row = start + 2 + used
+            self.A[row, 1:] = _cut(i, k, z1, z2)
+            self.lo[row] = -g * (r11 * z1 * z1 + 2.0 * r12 * z1 * z2 + r22 * z2 * z2)
+            self.used[i] = used + 1
+            changed = True
+        return changed
+
+    def advance(self, z: FloatArray) -> None:
+        """Advance k ← k + s·dt·k̇, the largest s ∈ {1, ½, …} keeping each λ_min(R_i(k⁺)) ≥ 0."""
+        kd = z[1:].tolist()
+        k, dt = self.k, self.dt
+        s = 1.0
+        for _ in range(30):
+            h = s * dt
+            kn = [ki + h * di for ki, di in zip(k, kd, strict=True)]
+            if all(_eig(*R)[0] >= -_GUARD_TOL for R in _lmis(kn)):
+                self.k = kn
+                return
+            s *= 0.5
+
+    def solve(self) -> FloatArray:
+        """Solve the current QP (implemented by subclasses)."""
+        raise NotImplementedError
+
+    def __call__(self, x: FloatArray, u_ref: FloatArray, t: float) -> FloatArray:
+        """One filter step; returns z."""
+        self.fill(x, u_ref[0])
+        z = self.solve()
+        if self.refine:
+            for _ in range(_N_REFINE):
+                if not self.add_cuts(z):
+                    break
+                z = self.solve()
+        self.advance(z)
+        return z
+
+
+class LmiFloor(LmiHand):
+    """``floor:daqp``: the cut QP against one warm-started ``daqp.Model``."""
+
+    def __init__(self, dt: float, k0: FloatArray, **kwargs: Any) -> None:
+        """Set the DAQP model up once (pcbf_rt's DAQP settings)."""
+        super().__init__(dt, k0, **kwargs)
+        self._new_model()
+
+    def _new_model(self) -> None:
+        import daqp
+
+        self.model = daqp.Model()
+        self.model.setup(self.H, self.q, self.A, self.hi, self.lo, np.zeros(41, dtype=np.int32))
+        settings = self.model.settings
+        settings["iter_limit"] = 4000
+        settings["primal_tol"] = 1e-8  # as pcbf_rt.backends.daqp_
+        self.model.settings = settings
+
+    def reset(self) -> None:
+        """Back to k0 with a cold solver."""
+        super().reset()
+        if hasattr(self, "model"):
+            self._new_model()
+
+    def solve(self) -> FloatArray:
+        """Update and solve the warm model."""
+        model = self.model
+        model.update(f=self.q, A=self.A, bupper=self.hi, blower=self.lo)
+        z, _, flag, _ = model.solve()
+        if flag < 1:
+            raise RuntimeError(f"daqp exit flag {flag}")
+        return z
+
+
+class LmiQpsolvers(LmiHand):
+    """``qpsolvers:<solver>``: the cut QP solved from scratch (every refinement round too)."""
+
+    def __init__(self, solver: str, dt: float, k0: FloatArray, **kwargs: Any) -> None:
+        """Remember the solver and its tolerances."""
+        super().__init__(dt, k0, **kwargs)
+        self.solver = solver
+        self.tol = qpsolvers_tolerances(solver)
+
+    def solve(self) -> FloatArray:
+        """One from-scratch qpsolvers call."""
+        z = solve_qp_rows(self.solver, self.H, self.q, self.A, self.lo, self.hi, self.tol)
+        if z is None:
+            raise RuntimeError(f"qpsolvers/{self.solver} found no solution")
+        return z
+
+
+class LmiCvxpy(LmiHand):
+    """``cvxpy:<solver>``: the three LMIs as exact PSD constraints, cvxpy Parameters (DPP).
+
+    Constraints: |u| ≤ 1, the barrier row, |Ṗ_l| ≤ κ and γ_R R_i + Σ_l k̇_l ∂R_i/∂k_l ⪰ 0 for
+    i = 1, 2, 3 (eq. 25 exactly; no cuts, no refinement). Solver settings are cvxpy's defaults.
+    """
+
+    def __init__(self, solver: str, dt: float, k0: FloatArray, **kwargs: Any) -> None:
+        """Build and compile the parametrised problem once."""
+        import cvxpy as cp
+
+        super().__init__(dt, k0, refine=False, **kwargs)
+        self.solver = solver
+        z = cp.Variable(7)
+        self._z = z
+        self._row = cp.Parameter(7)
+        self._lo = cp.Parameter()
+        self._uref = cp.Parameter()
+        self._M0 = [cp.Parameter((2, 2), symmetric=True) for _ in range(3)]
+        self._D = [[cp.Parameter((2, 2), symmetric=True) for _ in range(6)] for _ in range(3)]
+        cons = [cp.abs(z[0]) <= 1.0, self._row @ z >= self._lo, cp.abs(z[2:5]) <= self.kappa]
+        for i in range(3):
+            cons.append(self._M0[i] + sum(z[1 + l] * self._D[i][l] for l in range(6)) >> 0)
+        mu = self.H[1, 1] / 2.0
+        cost = cp.square(z[0] - self._uref) + mu * cp.sum_squares(z[1:])
+        self._problem = cp.Problem(cp.Minimize(cost), cons)
+        self._basis = np.eye(6)
+
+    def _derivatives(self, i: int) -> list[FloatArray]:
+        """∂R_i/∂k_l as 2×2 arrays: the cut formula read back on the unit vectors."""
+        k = self.k
+        e1, e2, e3 = (_cut(i, k, 1.0, 0.0), _cut(i, k, 0.0, 1.0), _cut(i, k, 1.0, 1.0))
+        out = []
+        for l in range(6):
+            d11, d22 = e1[l], e2[l]
+            d12 = 0.5 * (e3[l] - d11 - d22)
+            out.append(np.array([[d11, d12], [d12, d22]]))
+        return out
+
+    def solve(self) -> FloatArray:
+        """Write the parameters and re-solve."""
+        self._row.value = self.A[1]
+        self._lo.value = float(self.lo[1])
+        self._uref.value = -0.5 * float(self.q[0])
+        g = self.gR
+        for i in range(3):
+            r11, r12, r22 = self.R[i]
+            self._M0[i].value = np.array([[g * r11, g * r12], [g * r12, g * r22]])
+            for par, val in zip(self._D[i], self._derivatives(i), strict=True):
+                par.value = val
+        self._problem.solve(solver=self.solver, warm_start=True)
+        z = self._z.value
+        if z is None or self._problem.status != "optimal":
+            raise RuntimeError(f"cvxpy/{self.solver} status {self._problem.status}")
+        return np.asarray(z)

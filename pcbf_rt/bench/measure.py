@@ -1,0 +1,234 @@
+"""The measuring worker: one process times every call of whole closed-loop replays.
+
+Run by the harness as ``python -m pcbf_rt.bench.measure PLAN.json OUT.json`` (one process per
+repetition, so repeats do not share caches, allocator state or JIT-free warm-up luck). Per
+scenario the worker
+
+1. sets every method up (not timed) and replays ``warmup`` steps of the scenario with each
+   (not timed), then resets it;
+2. runs whole replays until each method has ``min_calls`` timed calls, starting no new
+   replay of a method once it has used ``budget`` seconds (at least one replay each);
+3. runs those replays round-robin over the methods (round r replays every method that still
+   needs one), so slow drifts of a shared machine hit all methods alike; every filter call is
+   timed with ``time.perf_counter_ns``; ``gc.collect()`` runs before each replay, and with
+   ``gc: false`` the collector is off during the replays;
+4. then, untimed: the per-segment breakdown of the library's calls
+   (:mod:`pcbf_rt.bench.breakdown`) and, for the LMI scenario, max |u − u_SDP| on the same
+   states (an exact Clarabel SDP solved on each step's own data after the call).
+"""
+
+from __future__ import annotations
+
+import gc
+import json
+import math
+import os
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from pcbf_rt.bench import breakdown as bd
+from pcbf_rt.bench.machine import load_average, source_digest
+from pcbf_rt.bench.methods import Method, make
+from pcbf_rt.bench.scenarios import BenchScenario, all_scenarios
+from pcbf_rt.constraints.base import FloatArray
+
+
+def replay(method: Method, sc: BenchScenario, refs: list[FloatArray], steps: int,
+           lat: np.ndarray, us: np.ndarray) -> tuple[int, int]:
+    """One closed-loop replay from x0 = 0, timing every ``method.step`` call.
+
+    Args:
+        method: The method (already reset).
+        sc: The scenario.
+        refs: u_ref per step.
+        steps: Calls to make (≤ len(refs)).
+        lat: Output latencies [ns], shape (≥ steps,).
+        us: Output inputs u, shape (≥ steps,).
+
+    Returns:
+        (failures, non_optimal): calls that raised (u = 0 applied) and calls the method did
+        not solve as intended (the library's relaxed or hold steps).
+    """
+    step, ok, plant, dt = method.step, method.ok, sc.plant, sc.dt
+    pc = time.perf_counter_ns
+    x = np.zeros(2)
+    failures = non_optimal = 0
+    for i in range(steps):
+        t = i * dt
+        ur = refs[i]
+        t0 = pc()
+        try:
+            out = step(x, ur, t)
+        except Exception:  # a baseline that fails a step is counted, the replay goes on
+            out = None
+        lat[i] = pc() - t0
+        if out is None:
+            failures += 1
+            u = 0.0
+        else:
+            u = float(out[0])
+            if not ok():
+                non_optimal += 1
+        us[i] = u
+        x = plant(x, u)
+    return failures, non_optimal
+
+
+def run_scenario(sc: BenchScenario, names: list[str], plan: dict[str, Any]) -> dict[str, Any]:
+    """Measure every method of ``names`` on ``sc`` (steps 1–3 of the module doc)."""
+    steps = sc.steps if plan.get("max_steps") is None else min(sc.steps, plan["max_steps"])
+    refs = sc.references(steps)
+    methods = [make(n, sc) for n in names]
+    lat_buf, u_buf = np.zeros(steps, dtype=np.int64), np.zeros(steps)
+    warm = min(plan["warmup"], steps)
+    est: dict[str, float] = {}
+    for m in methods:
+        t0 = time.perf_counter_ns()
+        replay(m, sc, refs, max(warm, 1), lat_buf, u_buf)
+        est[m.name] = (time.perf_counter_ns() - t0) / max(warm, 1)
+        m.reset()
+    wanted = math.ceil(plan["min_calls"] / steps)
+    budget_ns = plan["budget"] * 1e9
+    spent = {m.name: 0 for m in methods}
+    n_rep = {m.name: 0 for m in methods}
+    lat: dict[str, list[np.ndarray]] = {m.name: [] for m in methods}
+    first_u: dict[str, np.ndarray] = {}
+    counts = {m.name: [0, 0] for m in methods}
+    gc_enabled = plan["gc"]
+    for r in range(max(wanted, 1)):
+        for m in methods:
+            if r > 0 and (r >= wanted or spent[m.name] >= budget_ns):
+                continue
+            m.reset()
+            gc.collect()
+            if not gc_enabled:
+                gc.disable()
+            t0 = time.perf_counter_ns()
+            try:
+                f, no = replay(m, sc, refs, steps, lat_buf, u_buf)
+            finally:
+                gc.enable()
+            spent[m.name] += time.perf_counter_ns() - t0
+            n_rep[m.name] += 1
+            lat[m.name].append(lat_buf.copy())
+            counts[m.name][0] += f
+            counts[m.name][1] += no
+            if r == 0:
+                first_u[m.name] = u_buf.copy()
+    runs = [{"scenario": sc.name, "method": m.name, "steps": steps, "replays": n_rep[m.name],
+             "warmup": warm, "est_us": est[m.name] / 1e3,
+             "latencies_ns": np.concatenate(lat[m.name]).tolist(),
+             "u": first_u[m.name].tolist(), "failures": counts[m.name][0],
+             "non_optimal": counts[m.name][1]} for m in methods]
+    out: dict[str, Any] = {"runs": runs, "breakdown": [], "accuracy": []}
+    if plan.get("breakdown", True):
+        for m in methods:
+            if m.filter is not None and m.name.startswith("pcbf_rt:"):
+                out["breakdown"].append(_breakdown(m.name, sc, refs, steps, first_u[m.name]))
+    if plan.get("accuracy") and sc.example == "lmi":
+        for m in methods:
+            if m.filter is not None:
+                out["accuracy"].append(_accuracy(m, sc, refs, steps))
+    return out
+
+
+def _breakdown(name: str, sc: BenchScenario, refs: list[FloatArray], steps: int,
+               u_timed: np.ndarray) -> dict[str, Any]:
+    """Replica replay of a fresh filter against a plain replay of another fresh filter.
+
+    Fresh filters on both sides: after ``reset()`` some solvers keep internal state (OSQP's
+    adapted ρ, PIQP's), so a replay after a reset need not repeat a fresh filter's bit for bit;
+    that difference is reported separately (``max_abs_du_reset_vs_fresh``, against the first
+    timed replay, which followed the warm-up and a reset).
+    """
+    plain, inst = make(name, sc), make(name, sc)
+    assert inst.filter is not None
+    step, samples = bd.segment_samples(inst.filter)
+    lat, u_plain, u_inst = (np.zeros(steps, dtype=np.int64), np.zeros(steps),
+                            np.zeros(steps))
+    replay(plain, sc, refs, steps, lat, u_plain)
+    gc.collect()
+    replay(Method(name, step, inst.reset, inst.ok, inst.filter), sc, refs, steps, lat, u_inst)
+    return {"scenario": sc.name, "method": name, "segments": samples, "call_ns": lat.tolist(),
+            "max_abs_du_vs_plain": float(np.max(np.abs(u_inst - u_plain))),
+            "max_abs_du_reset_vs_fresh": float(np.max(np.abs(u_timed - u_plain)))}
+
+
+def _accuracy(m: Method, sc: BenchScenario, refs: list[FloatArray], steps: int
+              ) -> dict[str, Any]:
+    """Max |u − u_SDP| along the method's own replay, u_SDP solved on each step's data."""
+    from pcbf_rt.backends.base import SolverOptions
+    from pcbf_rt.sdp import SdpBackend
+
+    flt = m.filter
+    assert flt is not None
+    shadow = SdpBackend("clarabel", SolverOptions(verify_tol=0.0))
+    shadow.setup(flt.qp)
+    m.reset()
+    diffs, misses = [], 0
+    x = np.zeros(2)
+    for i in range(steps):
+        u = float(flt(x, refs[i], i * sc.dt)[0])
+        if shadow.solve().value == "solved":
+            diffs.append(abs(u - float(shadow.z[0])))
+        else:
+            misses += 1
+        x = sc.plant(x, u)
+    arr = np.asarray(diffs)
+    return {"scenario": sc.name, "method": m.name, "steps": steps, "sdp_failures": misses,
+            "max_abs_du_sdp": float(arr.max()) if arr.size else None,
+            "mean_abs_du_sdp": float(arr.mean()) if arr.size else None}
+
+
+def run_plan(plan: dict[str, Any]) -> dict[str, Any]:
+    """Execute a worker plan (scenario → method names) and return the raw measurements."""
+    if plan.get("pin") is not None:
+        os.sched_setaffinity(0, {int(plan["pin"])})
+    scenarios = all_scenarios()
+    out: dict[str, Any] = {"repeat": plan.get("repeat", 0), "pid": os.getpid(),
+                           "affinity": sorted(os.sched_getaffinity(0)), "gc": plan["gc"],
+                           "env": {k: os.environ.get(k) for k in ("OSQP_ALGEBRA_BACKEND",)},
+                           "load_before": load_average(),
+                           "timer_overhead_ns": bd.timer_overhead_ns(),
+                           "runs": [], "breakdown": [], "accuracy": []}
+    t0 = time.perf_counter()
+    for name, methods in plan["methods"].items():
+        part = run_scenario(scenarios[name], methods, plan)
+        for key in ("runs", "breakdown", "accuracy"):
+            out[key] += part[key]
+    out["wall_s"] = time.perf_counter() - t0
+    out["load_after"] = load_average()
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Worker entry point: ``PLAN.json OUT.json``."""
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 2:
+        print("usage: python -m pcbf_rt.bench.measure PLAN.json OUT.json", file=sys.stderr)
+        return 2
+    digest = source_digest()  # first: the library code this process measures
+    with open(args[0]) as fh:
+        plan = json.load(fh)
+    kind = plan.get("kind", "latency")
+    if kind == "latency":
+        result = run_plan(plan)
+    elif kind == "alloc":
+        from pcbf_rt.bench.alloc import run_alloc
+
+        result = run_alloc(plan)
+    else:
+        from pcbf_rt.bench.scaling import run_scaling
+
+        result = run_scaling(plan)
+    result["source_digest"] = digest
+    with open(args[1], "w") as fh:
+        json.dump(result, fh)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

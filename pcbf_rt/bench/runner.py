@@ -1,0 +1,267 @@
+"""The harness's parent process: plan, spawn one worker per repetition, pool, evaluate.
+
+Measurements never run in this process: every repetition is a fresh
+``python -m pcbf_rt.bench.measure`` process (methods that need another environment, e.g.
+``OSQP_ALGEBRA_BACKEND=builtin``, get their own process in the same repetition). Workers'
+stdout goes to /dev/null (solvers print from C); their stderr is shown if one fails.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from pcbf_rt.bench import breakdown as bd
+from pcbf_rt.bench import machine, scaling, stats
+from pcbf_rt.bench.methods import REFERENCE, all_names, env_of, methods_for
+from pcbf_rt.bench.scenarios import SCENARIO_NAMES, all_scenarios
+
+SCHEMA = "pcbf_rt.bench/1"
+
+
+class BenchError(Exception):
+    """A bad benchmark request or a failed worker (reported as one line)."""
+
+
+@dataclass
+class Settings:
+    """Everything a run needs (filled from the command line)."""
+
+    scenarios: list[str] = field(default_factory=lambda: list(SCENARIO_NAMES))
+    methods: list[str] | None = None
+    repeat: int = 1
+    quick: bool = False
+    pin: int | None = None
+    gc: bool = True
+    alloc: bool = False
+    alloc_calls: int = 100_000
+    scaling: bool = False
+    extended: bool = False
+    min_calls: int = 10_000
+    budget: float = 4.0
+    warmup: int = 200
+    argv: list[str] = field(default_factory=list)
+
+    def apply_quick(self) -> None:
+        """Shrink everything so a whole run takes about 30 s (replays truncated)."""
+        self.min_calls, self.budget, self.warmup = 0, 0.0, 30
+        self.alloc_calls = min(self.alloc_calls, 10_000)
+
+
+def validate(s: Settings) -> dict[str, dict[str, list[str]]]:
+    """Check names and group the work: env key → scenario → methods.
+
+    Raises:
+        BenchError: Unknown scenario or method (listing the valid ones), or a method that
+            none of the chosen scenarios offers.
+    """
+    for name in s.scenarios:
+        if name not in SCENARIO_NAMES:
+            raise BenchError(f"unknown scenario {name!r}; allowed: {', '.join(SCENARIO_NAMES)}")
+    known = all_names()
+    for name in s.methods or []:
+        if name not in known:
+            raise BenchError(f"unknown method {name!r}; allowed: {', '.join(known)}")
+    if s.repeat < 1:
+        raise BenchError(f"--repeat must be ≥ 1, got {s.repeat}")
+    if s.pin is not None and s.pin not in os.sched_getaffinity(0):
+        raise BenchError(f"--pin {s.pin}: not an allowed CPU; allowed: "
+                         f"{sorted(os.sched_getaffinity(0))}")
+    scs = all_scenarios()
+    groups: dict[str, dict[str, list[str]]] = {}
+    used: set[str] = set()
+    for name in s.scenarios:
+        for m in methods_for(scs[name].example):
+            if s.methods is None or m in s.methods:
+                key = json.dumps(env_of(m), sort_keys=True)
+                groups.setdefault(key, {}).setdefault(name, []).append(m)
+                used.add(m)
+    for m in s.methods or []:
+        if m not in used:
+            raise BenchError(f"method {m!r} is not defined for the chosen scenarios")
+    return groups
+
+
+def _spawn(plan: dict[str, Any], env_extra: dict[str, str], err: IO[str]) -> dict[str, Any]:
+    with tempfile.TemporaryDirectory(prefix="pcbf-bench-") as tmp:
+        plan_path, out_path = Path(tmp, "plan.json"), Path(tmp, "out.json")
+        plan_path.write_text(json.dumps(plan))
+        env = {**os.environ, **env_extra}
+        proc = subprocess.run([sys.executable, "-m", "pcbf_rt.bench.measure", str(plan_path),
+                               str(out_path)], env=env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True, check=False)
+        if proc.returncode != 0 or not out_path.exists():
+            tail = "\n".join(proc.stderr.strip().splitlines()[-15:])
+            raise BenchError(f"worker ({plan.get('kind', 'latency')}) failed with exit code "
+                             f"{proc.returncode}:\n{tail}")
+        if proc.stderr.strip():
+            print(proc.stderr.strip(), file=err)
+        result: dict[str, Any] = json.loads(out_path.read_text())
+        return result
+
+
+def _pool(workers: list[dict[str, Any]], order: dict[str, list[str]]) -> list[dict[str, Any]]:
+    """One record per (scenario, method) from every worker's raw runs."""
+    raw: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for w in workers:
+        for run in w["runs"]:
+            raw.setdefault((run["scenario"], run["method"]), []).append({**run, "_w": w})
+    ref_u = {sc: np.asarray(runs[0]["u"]) for (sc, m), runs in raw.items() if m == REFERENCE}
+    acc = {(a["scenario"], a["method"]): a for w in workers for a in w["accuracy"]}
+    out = []
+    for sc, names in order.items():
+        for name in names:
+            runs = raw.get((sc, name))
+            if not runs:
+                continue
+            lat = np.concatenate([np.asarray(r["latencies_ns"]) for r in runs])
+            rec: dict[str, Any] = {"scenario": sc, "method": name, **stats.summarize(lat)}
+            per = [stats.summarize(r["latencies_ns"]) for r in runs]
+            env = runs[0]["_w"]["env"].get("OSQP_ALGEBRA_BACKEND")
+            rec.update({
+                "p50_us_per_repeat": [p["p50_us"] for p in per],
+                "p99_us_per_repeat": [p["p99_us"] for p in per],
+                "replays_per_repeat": [r["replays"] for r in runs], "steps": runs[0]["steps"],
+                "warmup": runs[0]["warmup"], "failures": sum(r["failures"] for r in runs),
+                "non_optimal": sum(r["non_optimal"] for r in runs),
+                "process": "main" if env is None else f"OSQP_ALGEBRA_BACKEND={env}",
+                "ref_method": REFERENCE, "max_abs_du_ref": None})
+            if sc in ref_u:
+                u = np.asarray(runs[0]["u"])
+                rec["max_abs_du_ref"] = float(np.max(np.abs(u - ref_u[sc][:u.size])))
+            a = acc.get((sc, name))
+            rec["max_abs_du_sdp"] = None if a is None else a["max_abs_du_sdp"]
+            rec["mean_abs_du_sdp"] = None if a is None else a["mean_abs_du_sdp"]
+            out.append(rec)
+    floor = {r["scenario"]: r["p50_us"] for r in out if r["method"] == "floor:daqp"}
+    for r in out:
+        r["p50_over_floor"] = r["p50_us"] / floor[r["scenario"]] if r["scenario"] in floor \
+            else None
+    return out
+
+
+def _breakdowns(workers: list[dict[str, Any]], results: list[dict[str, Any]]
+                ) -> list[dict[str, Any]]:
+    """Per (scenario, library method): mean/p50 per segment and group, parts vs whole."""
+    plain = {(r["scenario"], r["method"]): r for r in results}
+    pooled: dict[tuple[str, str], dict[str, Any]] = {}
+    for w in workers:
+        for b in w["breakdown"]:
+            p = pooled.setdefault((b["scenario"], b["method"]),
+                                  {"segments": {}, "call": [], "du": 0.0, "reset": 0.0,
+                                   "timer": w["timer_overhead_ns"]})
+            for key, col in b["segments"].items():
+                p["segments"].setdefault(key, []).extend(col)
+            p["call"] += b["call_ns"]
+            p["du"] = max(p["du"], b["max_abs_du_vs_plain"])
+            p["reset"] = max(p["reset"], b["max_abs_du_reset_vs_fresh"])
+    out = []
+    for (sc, name), p in pooled.items():
+        total = np.asarray(p["segments"].pop("total"), dtype=float) / 1e3
+        segs = {k: np.asarray(v, dtype=float) / 1e3 for k, v in p["segments"].items()}
+        groups: dict[str, float] = {}
+        rows = []
+        for key, v in segs.items():
+            g = bd.group_of(key)
+            groups[g] = groups.get(g, 0.0) + float(v.mean())
+            rows.append({"segment": key, "group": g, "mean_us": float(v.mean()),
+                         "p50_us": float(np.median(v)), "calls_with_segment": int((v > 0).sum())})
+        parts = sum(r["mean_us"] for r in rows)
+        ref = plain.get((sc, name), {})
+        out.append({"scenario": sc, "method": name, "segments": rows, "groups_mean_us": groups,
+                    "sum_of_parts_mean_us": parts,
+                    "instrumented_call_mean_us": float(total.mean()),
+                    "instrumented_call_p50_us": float(np.median(total)),
+                    "outer_call_mean_us": float(np.mean(p["call"]) / 1e3),
+                    "plain_call_mean_us": ref.get("mean_us"),
+                    "plain_call_p50_us": ref.get("p50_us"),
+                    "timer_overhead_ns_per_stamp": p["timer"],
+                    "matches_call": p["du"] == 0.0, "max_abs_du_vs_plain": p["du"],
+                    "max_abs_du_reset_vs_fresh": p["reset"]})
+    return out
+
+
+def run(s: Settings, err: IO[str]) -> tuple[dict[str, Any], dict[tuple[str, str], Any]]:
+    """Run the benchmark described by ``s``.
+
+    Returns:
+        The results document and the pooled raw latencies [ns] per (scenario, method).
+    """
+    groups = validate(s)
+    if s.quick:
+        s.apply_quick()
+    doc: dict[str, Any] = {"schema": SCHEMA,
+                           "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                           "command": s.argv, "machine": machine.describe()}
+    doc["config"] = {"scenarios": s.scenarios, "methods": s.methods, "repeat": s.repeat,
+                     "quick": s.quick, "pin": s.pin, "gc": s.gc, "min_calls": s.min_calls,
+                     "budget_s": s.budget, "warmup": s.warmup,
+                     "max_steps": 300 if s.quick else None}
+    workers = []
+    t0 = time.perf_counter()
+    for rep in range(s.repeat):
+        for key, per_sc in groups.items():
+            env_extra = json.loads(key)
+            plan = {"kind": "latency", "repeat": rep, "methods": per_sc, "pin": s.pin,
+                    "gc": s.gc, "warmup": s.warmup, "min_calls": s.min_calls,
+                    "budget": s.budget, "max_steps": doc["config"]["max_steps"],
+                    "accuracy": rep == 0 and not env_extra, "breakdown": not env_extra}
+            label = " ".join(f"{k}={v}" for k, v in env_extra.items()) or "main"
+            print(f"bench: repeat {rep + 1}/{s.repeat}, {label} process ...", file=err)
+            workers.append(_spawn(plan, env_extra, err))
+    order: dict[str, list[str]] = {}
+    for per_sc in groups.values():
+        for sc, names in per_sc.items():
+            order.setdefault(sc, []).extend(names)
+    scs = all_scenarios()
+    for sc in order:
+        rank = {m: i for i, m in enumerate(methods_for(scs[sc].example))}
+        order[sc].sort(key=rank.__getitem__)
+    order = {sc: order[sc] for sc in s.scenarios if sc in order}
+    doc["results"] = _pool(workers, order)
+    doc["targets"] = stats.targets(doc["results"])
+    doc["breakdown"] = _breakdowns(workers, doc["results"])
+    doc["workers"] = [{k: w[k] for k in ("repeat", "pid", "affinity", "gc", "env",
+                                         "load_before", "load_after", "wall_s",
+                                         "timer_overhead_ns", "source_digest")}
+                      for w in workers]
+    digests = [w["source_digest"] for w in workers]
+    if s.alloc:
+        print("bench: allocation check ...", file=err)
+        plan = {"kind": "alloc", "calls": s.alloc_calls, "pin": s.pin, "backends": ["daqp"]}
+        part = _spawn(plan, {}, err)
+        doc["alloc"] = part["alloc"]
+        digests.append(part["source_digest"])
+    if s.scaling:
+        scaling_raw = []
+        for rep in range(s.repeat):
+            print(f"bench: scaling, repeat {rep + 1}/{s.repeat} ...", file=err)
+            plan = {"kind": "scaling", "pin": s.pin, "steps": 100 if s.quick else 500,
+                    "warmup": 20 if s.quick else 50, "extended": s.extended and not s.quick}
+            if s.quick:
+                plan["sizes"] = {"pieces": [1, 64], "params": [2, 32], "lmi": [2, 8]}
+            part = _spawn(plan, {}, err)
+            scaling_raw.append(part["scaling"])
+            digests.append(part["source_digest"])
+        doc["scaling"] = scaling.pool(scaling_raw)
+        doc["crossover"] = {"p50_us": scaling.crossovers(doc["scaling"], "p50_us"),
+                            "solver_p50_us": scaling.crossovers(doc["scaling"],
+                                                                "solver_p50_us")}
+    doc["code"] = {"source_digests": sorted(set(digests)), "workers": len(digests),
+                   "consistent": len(set(digests)) == 1}
+    doc["machine"]["load_average_end"] = machine.load_average()
+    doc["wall_s"] = time.perf_counter() - t0
+    raw: dict[tuple[str, str], Any] = {}
+    for w in workers:
+        for r in w["runs"]:
+            raw.setdefault((r["scenario"], r["method"]), []).extend(r["latencies_ns"])
+    return doc, raw
