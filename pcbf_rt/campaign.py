@@ -5,8 +5,12 @@ sinusoid-on-ramp), random admissible start states and parameters inside the safe
 reference inputs (including far outside U), random gains; every sample is checked against the
 true safety limits (p ≤ d, 0 ≤ v ≤ v_max, |u| ≤ u_max), ρ ≥ 0 and h ≥ −H_SLACK_PER_DT·dt.
 
-Run a long seeded campaign with ``python -m pcbf_rt.campaign --runs 10000 --seed 0``; the test
-suite runs a bounded number through hypothesis.
+LMI example (paper §4.2): random reference signals (sums of up to three sinusoids with
+amplitudes up to 5, any offset in [−2, 2]); every sample is checked for λ_min(R_i(k)) ≥ 0 of
+each LMI, |x1| ≤ 1 and |u| ≤ 1.
+
+Run a long seeded campaign with ``python -m pcbf_rt.campaign --model acc --runs 10000`` (or
+``--model lmi``); the test suite runs a bounded number through hypothesis.
 """
 
 from __future__ import annotations
@@ -170,9 +174,44 @@ def run_acc_case(case: AccCase) -> CaseResult:
                       dict(Counter(traj.status[:-1])))
 
 
+@dataclass(frozen=True)
+class LmiCase:
+    """One random run of the LMI example: u_ref = offset + Σ aᵢ cos(ωᵢ t + φᵢ)."""
+
+    reference_params: tuple[float, ...]
+    dt: float
+    backend: str = "daqp"
+
+
+def random_lmi_case(rng: np.random.Generator, backend: str = "daqp") -> LmiCase:
+    """Draw a random reference with 1–3 tones, amplitudes up to 5."""
+    n = int(rng.integers(1, 4))
+    rp = (float(rng.uniform(-2.0, 2.0)), *rng.uniform(0.0, 5.0, n).tolist(),
+          *rng.uniform(0.5, 15.0, n).tolist(), *rng.uniform(0.0, 2 * math.pi, n).tolist())
+    return LmiCase(rp, float(rng.choice([0.005, 0.01])), backend)
+
+
+def run_lmi_case(case: LmiCase) -> CaseResult:
+    """Replay one LMI case; λ_min of every LMI is re-evaluated at every sample's (k, t)."""
+    from pcbf_rt.constraints.lmi import LmiRows
+    from pcbf_rt.models import lmi
+
+    ref = reference_signal("sinusoid", case.reference_params)
+    flt = SafetyFilter(lmi.make_problem(), backend=case.backend, dt=case.dt)
+    traj = simulate(flt, lmi.X0, lmi.HORIZON, lambda t: ref.value(t))
+    viol = lmi.violations(traj.t, traj.x, traj.u)
+    lmi_blocks = [b for b in flt.qp.blocks if isinstance(b, LmiRows)]
+    lam = min(b.guard_margin(k, float(t))
+              for b in lmi_blocks for k, t in zip(traj.k, traj.t, strict=True))
+    viol["lambda_min>=0"] = int(lam < -RHO_TOL)
+    return CaseResult(len(traj.t), viol, lam, float(traj.h.min()),
+                      dict(Counter(traj.status[:-1])))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run a seeded campaign; print a JSON summary; exit 1 if any run failed a check."""
     ap = argparse.ArgumentParser(prog="python -m pcbf_rt.campaign", description=__doc__)
+    ap.add_argument("--model", choices=("acc", "lmi"), default="acc")
     ap.add_argument("--runs", type=int, default=10000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--backend", default="daqp")
@@ -184,8 +223,13 @@ def main(argv: list[str] | None = None) -> int:
     min_h, min_rho = math.inf, math.inf
     statuses: Counter[str] = Counter()
     for i in range(args.runs):
-        case = random_acc_case(rng, args.backend)
-        res = run_acc_case(case)
+        case: AccCase | LmiCase
+        if args.model == "acc":
+            case = random_acc_case(rng, args.backend)
+            res = run_acc_case(case)
+        else:
+            case = random_lmi_case(rng, args.backend)
+            res = run_lmi_case(case)
         samples += res.samples
         if res.min_h < min_h:
             worst = {"run": i, "case": asdict(case), "min_h": res.min_h}
@@ -193,9 +237,10 @@ def main(argv: list[str] | None = None) -> int:
         statuses.update(res.status_counts)
         if not res.ok:
             failures.append({"run": i, "case": asdict(case), "result": asdict(res)})
-    summary = {"model": "acc", "runs": args.runs, "seed": args.seed, "backend": args.backend,
+    summary = {"model": args.model, "runs": args.runs, "seed": args.seed, "backend": args.backend,
                "samples": samples, "failures": len(failures), "min_h": min_h,
-               "min_rho": min_rho, "status_counts": dict(statuses),
+               ("min_rho" if args.model == "acc" else "min_lambda"): min_rho,
+               "status_counts": dict(statuses),
                "h_allowance": f"h >= -{H_SLACK_PER_DT}*dt",
                "wall_s": round(time.perf_counter() - t0, 1)}
     print(json.dumps(summary))

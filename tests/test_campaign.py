@@ -1,7 +1,8 @@
 """Randomized safety campaigns (bounded in the default suite; the long run is documented).
 
-Every run must show: no violation of p ≤ d, 0 ≤ v ≤ 4, |u| ≤ 1 (to 1e-9); ρ ≥ −1e-12 at
-every sample (the guard's rounding tolerance); h ≥ −0.1·dt; and no relaxed step.
+Adaptive cruise, every run: no violation of p ≤ d, 0 ≤ v ≤ 4, |u| ≤ 1 (to 1e-9); ρ ≥ −1e-12
+at every sample (the guard's rounding tolerance); h ≥ −0.1·dt; and no relaxed step.
+LMI example, every run: λ_min(R_i) ≥ −1e-12, |x1| ≤ 1, |u| ≤ 1, no relaxed step.
 """
 
 from __future__ import annotations
@@ -11,7 +12,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pcbf_rt.campaign import LEADER_KINDS, main, random_acc_case, run_acc_case
+from pcbf_rt.campaign import (
+    LEADER_KINDS,
+    main,
+    random_acc_case,
+    random_lmi_case,
+    run_acc_case,
+    run_lmi_case,
+)
 
 
 @settings(max_examples=80, deadline=None, derandomize=True,
@@ -20,6 +28,16 @@ from pcbf_rt.campaign import LEADER_KINDS, main, random_acc_case, run_acc_case
 def test_random_acc_runs_are_safe(seed: int) -> None:
     case = random_acc_case(np.random.default_rng(seed))
     res = run_acc_case(case)
+    assert res.ok, (case, res)
+
+
+@settings(max_examples=25, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(min_value=0, max_value=2**32 - 1))
+def test_random_lmi_references_are_safe(seed: int) -> None:
+    """λ_min(R_i) ≥ 0 at every sample, |x1| ≤ 1, |u| ≤ 1, for random sinusoid-sum u_ref."""
+    case = random_lmi_case(np.random.default_rng(seed))
+    res = run_lmi_case(case)
     assert res.ok, (case, res)
 
 
@@ -33,7 +51,8 @@ def test_every_leader_kind_is_covered(kind: str) -> None:
         assert res.ok, (case, res)
 
 
-def test_campaign_command(capsys) -> None:
-    assert main(["--runs", "5", "--seed", "3"]) == 0
+@pytest.mark.parametrize("model", ["acc", "lmi"])
+def test_campaign_command(model: str, capsys) -> None:
+    assert main(["--model", model, "--runs", "3", "--seed", "3"]) == 0
     out = capsys.readouterr().out
-    assert '"runs": 5' in out and '"failures": 0' in out
+    assert '"runs": 3' in out and '"failures": 0' in out
