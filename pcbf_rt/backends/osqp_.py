@@ -14,9 +14,9 @@ the polished point is rejected) ADMM continues warm at a 100× tighter tolerance
 again, down to ``SolverOptions.eps``. On the LMI example's nearly parallel refinement cuts
 polishing still fails often: 60 of 250 steps (dt = 0.01) end in the slack fallback, against
 100 when the fallback was a single tight ADMM solve — use DAQP or PIQP for LMI problems.
-Ruiz scaling is off: it made ADMM slower on these rows (max 3,250 vs 825 iterations). OSQP prints "Polishing not needed" from C even when not verbose; file descriptor
-1 is redirected to /dev/null around each solve (≈ 0.7 µs) so a control loop's stdout stays
-clean.
+Ruiz scaling is off: it made ADMM slower on these rows (max 3,250 vs 825 iterations).
+OSQP prints "Polishing not needed" from C even when not verbose; file descriptor 1 is
+redirected to /dev/null around each solve (≈ 0.7 µs) so a control loop's stdout stays clean.
 """
 
 from __future__ import annotations
