@@ -87,6 +87,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", metavar="DIR",
                    help="write <date>-<machine>.json/.md/-latency.png (and -scaling.png) "
                         "into DIR, e.g. benchmarks/results")
+    p.add_argument("--library", default="worktree", metavar="REV",
+                   help="library code to measure, frozen at start: 'worktree' (default, a "
+                        "copy of the package as it is) or a git revision such as HEAD (its "
+                        "pcbf_rt/ with this harness)")
     p.add_argument("--note", action="append", default=[], metavar="TEXT",
                    help="a line recorded in the results (e.g. how the command was run)")
     p.add_argument("--render", metavar="JSON",
@@ -126,7 +130,7 @@ def run_from_args(args: argparse.Namespace, out: IO[str], err: IO[str],
                  repeat=args.repeat, quick=args.quick, pin=args.pin, gc=args.gc == "on",
                  alloc=args.alloc, alloc_calls=args.alloc_calls, scaling=args.scaling,
                  extended=args.extended, min_calls=args.calls, budget=args.budget,
-                 warmup=args.warmup, argv=list(argv))
+                 warmup=args.warmup, library=args.library, argv=list(argv))
     wants_plot = args.plot is not None or args.out is not None
     if wants_plot:
         import importlib.util

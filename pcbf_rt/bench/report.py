@@ -250,10 +250,12 @@ def _code_line(doc: dict[str, Any]) -> str:
     code = doc.get("code")
     if not code:
         return "- library source digest: not recorded"
+    what = ("the work tree as it was at the start (copied)" if code.get("commit") is None
+            else f"git {code.get('library')} = {code['commit']} (with this harness)")
     if code["consistent"]:
-        return (f"- library source digest (every loaded pcbf_rt module but the harness): "
-                f"{code['source_digests'][0]}, the same in all {code['workers']} worker "
-                f"processes")
+        return (f"- library measured: {what}; source digest (every loaded pcbf_rt module but "
+                f"the harness) {code['source_digests'][0]}, the same in all "
+                f"{code['workers']} worker processes")
     return (f"- **WARNING: the library source changed during the run**: workers saw digests "
             f"{', '.join(code['source_digests'])}; results mix code versions")
 

@@ -8,10 +8,13 @@ stdout goes to /dev/null (solvers print from C); their stderr is shown if one fa
 
 from __future__ import annotations
 
+import io
 import json
 import os
+import shutil
 import subprocess
 import sys
+import tarfile
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -49,6 +52,7 @@ class Settings:
     min_calls: int = 10_000
     budget: float = 4.0
     warmup: int = 200
+    library: str = "worktree"
     argv: list[str] = field(default_factory=list)
 
     def apply_quick(self) -> None:
@@ -91,14 +95,60 @@ def validate(s: Settings) -> dict[str, dict[str, list[str]]]:
     return groups
 
 
+def snapshot(library: str, dest: Path) -> dict[str, Any]:
+    """Freeze the library the workers import into ``dest/pcbf_rt``.
+
+    Workers run with ``dest`` first on ``PYTHONPATH`` (and as working directory), so edits to
+    the work tree during a long run cannot reach them.
+
+    Args:
+        library: ``"worktree"`` (a copy of the package as it is now) or a git revision, whose
+            ``pcbf_rt/`` is taken from git with the harness (``pcbf_rt/bench``) of the work tree.
+        dest: An empty directory.
+
+    Returns:
+        What was frozen (``library``, resolved ``commit``).
+
+    Raises:
+        BenchError: If the revision cannot be read from git.
+    """
+    import pcbf_rt
+
+    pkg = Path(pcbf_rt.__file__).resolve().parent
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
+    commit = None
+    if library == "worktree":
+        shutil.copytree(pkg, dest / "pcbf_rt", ignore=ignore)
+    else:
+        try:
+            commit = subprocess.run(["git", "rev-parse", "--verify", f"{library}^{{commit}}"],
+                                    cwd=pkg.parent, capture_output=True, text=True,
+                                    check=True).stdout.strip()
+            blob = subprocess.run(["git", "archive", commit, "pcbf_rt"], cwd=pkg.parent,
+                                  capture_output=True, check=True).stdout
+        except (OSError, subprocess.CalledProcessError) as exc:
+            raise BenchError(f"--library {library}: not a git revision of {pkg.parent} "
+                             f"({exc})") from None
+        with tarfile.open(fileobj=io.BytesIO(blob)) as tar:
+            tar.extractall(dest, filter="data")
+        shutil.copytree(pkg / "bench", dest / "pcbf_rt" / "bench", ignore=ignore,
+                        dirs_exist_ok=True)
+    return {"library": library, "commit": commit}
+
+
 def _spawn(plan: dict[str, Any], env_extra: dict[str, str], err: IO[str]) -> dict[str, Any]:
+    frozen = plan.get("frozen")
     with tempfile.TemporaryDirectory(prefix="pcbf-bench-") as tmp:
         plan_path, out_path = Path(tmp, "plan.json"), Path(tmp, "out.json")
         plan_path.write_text(json.dumps(plan))
         env = {**os.environ, **env_extra}
+        if frozen:
+            env["PYTHONPATH"] = os.pathsep.join(p for p in (frozen, env.get("PYTHONPATH"))
+                                                if p)
         proc = subprocess.run([sys.executable, "-m", "pcbf_rt.bench.measure", str(plan_path),
                                str(out_path)], env=env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.PIPE, text=True, check=False)
+                              stderr=subprocess.PIPE, text=True, check=False,
+                              cwd=frozen or None)
         if proc.returncode != 0 or not out_path.exists():
             tail = "\n".join(proc.stderr.strip().splitlines()[-15:])
             raise BenchError(f"worker ({plan.get('kind', 'latency')}) failed with exit code "
@@ -206,13 +256,20 @@ def run(s: Settings, err: IO[str]) -> tuple[dict[str, Any], dict[tuple[str, str]
                      "quick": s.quick, "pin": s.pin, "gc": s.gc, "min_calls": s.min_calls,
                      "budget_s": s.budget, "warmup": s.warmup,
                      "max_steps": 300 if s.quick else None}
+    with tempfile.TemporaryDirectory(prefix="pcbf-bench-lib-") as frozen:
+        doc["code"] = snapshot(s.library, Path(frozen))
+        return _measure(s, groups, doc, frozen, err)
+
+
+def _measure(s: Settings, groups: dict[str, dict[str, list[str]]], doc: dict[str, Any],
+             frozen: str, err: IO[str]) -> tuple[dict[str, Any], dict[tuple[str, str], Any]]:
     workers = []
     t0 = time.perf_counter()
     for rep in range(s.repeat):
         for key, per_sc in groups.items():
             env_extra = json.loads(key)
-            plan = {"kind": "latency", "repeat": rep, "methods": per_sc, "pin": s.pin,
-                    "gc": s.gc, "warmup": s.warmup, "min_calls": s.min_calls,
+            plan = {"kind": "latency", "frozen": frozen, "repeat": rep, "methods": per_sc,
+                    "pin": s.pin, "gc": s.gc, "warmup": s.warmup, "min_calls": s.min_calls,
                     "budget": s.budget, "max_steps": doc["config"]["max_steps"],
                     "accuracy": rep == 0 and not env_extra, "breakdown": not env_extra}
             label = " ".join(f"{k}={v}" for k, v in env_extra.items()) or "main"
@@ -237,7 +294,8 @@ def run(s: Settings, err: IO[str]) -> tuple[dict[str, Any], dict[tuple[str, str]
     digests = [w["source_digest"] for w in workers]
     if s.alloc:
         print("bench: allocation check ...", file=err)
-        plan = {"kind": "alloc", "calls": s.alloc_calls, "pin": s.pin, "backends": ["daqp"]}
+        plan = {"kind": "alloc", "frozen": frozen, "calls": s.alloc_calls, "pin": s.pin,
+                "backends": ["daqp"]}
         part = _spawn(plan, {}, err)
         doc["alloc"] = part["alloc"]
         digests.append(part["source_digest"])
@@ -245,8 +303,9 @@ def run(s: Settings, err: IO[str]) -> tuple[dict[str, Any], dict[tuple[str, str]
         scaling_raw = []
         for rep in range(s.repeat):
             print(f"bench: scaling, repeat {rep + 1}/{s.repeat} ...", file=err)
-            plan = {"kind": "scaling", "pin": s.pin, "steps": 100 if s.quick else 500,
-                    "warmup": 20 if s.quick else 50, "extended": s.extended and not s.quick}
+            plan = {"kind": "scaling", "frozen": frozen, "pin": s.pin,
+                    "steps": 100 if s.quick else 500, "warmup": 20 if s.quick else 50,
+                    "extended": s.extended and not s.quick}
             if s.quick:
                 plan["sizes"] = {"pieces": [1, 64], "params": [2, 32], "lmi": [2, 8]}
             part = _spawn(plan, {}, err)
@@ -256,8 +315,8 @@ def run(s: Settings, err: IO[str]) -> tuple[dict[str, Any], dict[tuple[str, str]
         doc["crossover"] = {"p50_us": scaling.crossovers(doc["scaling"], "p50_us"),
                             "solver_p50_us": scaling.crossovers(doc["scaling"],
                                                                 "solver_p50_us")}
-    doc["code"] = {"source_digests": sorted(set(digests)), "workers": len(digests),
-                   "consistent": len(set(digests)) == 1}
+    doc["code"].update({"source_digests": sorted(set(digests)), "workers": len(digests),
+                        "consistent": len(set(digests)) == 1})
     doc["machine"]["load_average_end"] = machine.load_average()
     doc["wall_s"] = time.perf_counter() - t0
     raw: dict[tuple[str, str], Any] = {}
