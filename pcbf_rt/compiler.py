@@ -19,7 +19,15 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from pcbf_rt.constraints.base import INF, BoolArray, FloatArray, Layout, RowBlock, StepContext
+from pcbf_rt.constraints.base import (
+    INF,
+    BoolArray,
+    FloatArray,
+    Layout,
+    RowBlock,
+    StepContext,
+    flat_view,
+)
 from pcbf_rt.errors import ModelError, PcbfError, ProblemError
 
 IntArray = np.ndarray
@@ -123,6 +131,9 @@ class CompiledQP(QpData):
         layout: Column layout of z.
         blocks: Row blocks in row order.
         spans: Row range of each block.
+        fill_blocks: The blocks :meth:`fill` calls (all but those another block fuses).
+        fused: Names of the blocks filled by a fusing block.
+        uses_dynamics: Whether some filled block reads f(x), g(x).
         soft_rows: Rows the infeasibility slack may relax, shape (n_rows,).
     """
 
@@ -144,6 +155,9 @@ class CompiledQP(QpData):
         P[:m, :m] = 2.0 * W
         P[m:, m:] = 2.0 * mu * V
         self._neg2W = -2.0 * W
+        # diagonal W (the usual case): q's u-part is a scaled copy, written item by item
+        self._neg2w_diag = (np.diag(self._neg2W).tolist()
+                            if not np.any(self._neg2W - np.diag(np.diag(self._neg2W))) else None)
         masks = []
         for block in self.blocks:
             mask = np.asarray(block.pattern(layout), dtype=bool)
@@ -163,14 +177,44 @@ class CompiledQP(QpData):
             spans.append(BlockSpan(block.name, row, stop))
             row = stop
         self.spans = tuple(spans)
+        self._q_flat = flat_view(self.q)
+        self.fill_blocks = self._attach_fused()
+        self.uses_dynamics = any(b.uses_dynamics for b in self.fill_blocks)
 
-    def set_reference(self, u_ref: FloatArray) -> None:
+    def _attach_fused(self) -> tuple[RowBlock, ...]:
+        """Hand each fusing block its fused blocks; return the blocks :meth:`fill` calls."""
+        by_name = {b.name: b for b in self.blocks}
+        fused: set[str] = set()
+        for block in self.blocks:
+            if not block.fuses:
+                continue
+            missing = [n for n in block.fuses if n not in by_name or n == block.name]
+            if missing or fused & set(block.fuses):
+                raise ProblemError(f"block {block.name!r} fuses {list(block.fuses)}: "
+                                   f"{missing or sorted(fused & set(block.fuses))} unknown "
+                                   f"or fused twice; blocks: {', '.join(by_name)}")
+            block.attach({n: by_name[n] for n in block.fuses})
+            fused |= set(block.fuses)
+        self.fused = frozenset(fused)
+        return tuple(b for b in self.blocks if b.name not in fused)
+
+    def set_reference(self, u_ref: FloatArray, values: list[float] | None = None) -> None:
         """Write q = (−2W·u_ref, 0) in place.
 
         Args:
             u_ref: Reference input, shape (m,).
+            values: ``u_ref`` as Python floats if the caller has them (faster for diagonal W).
         """
-        np.dot(self._neg2W, u_ref, out=self.q[: self.layout.n_u])
+        diag = self._neg2w_diag
+        if diag is None or values is None:
+            np.dot(self._neg2W, u_ref, out=self.q[: self.layout.n_u])
+            return
+        q = self._q_flat
+        if len(diag) == 1:
+            q[0] = diag[0] * values[0]
+            return
+        for i, (w, u) in enumerate(zip(diag, values, strict=True)):
+            q[i] = w * u
 
     def fill(self, ctx: StepContext) -> None:
         """Refresh every block's rows for the step in ``ctx``.
@@ -179,15 +223,17 @@ class CompiledQP(QpData):
             ModelError: If a block raises (named by its piece or constraint where known, else
                 by the block) or writes a NaN; nothing has been solved at that point.
         """
-        for block in self.blocks:
+        for block in self.fill_blocks:
             try:
                 block.fill(ctx)
             except PcbfError:
                 raise
             except Exception as exc:  # a block's model code failed: name the block
                 raise ModelError(block.name, f"{type(exc).__name__}: {exc}") from exc
+        # one BLAS call for A; the bounds' sums are NaN iff some bound is NaN or a lower bound
+        # is +inf / an upper bound −inf (−inf + inf), the cases _name_bad_rows names
         if (not math.isfinite(float(np.vdot(self.A, self.A)))
-                or math.isnan(float(self.lo.sum())) or math.isnan(float(self.hi.sum()))):
+                or math.isnan(sum(self.lo.tolist())) or math.isnan(sum(self.hi.tolist()))):
             self._name_bad_rows()
 
     def _name_bad_rows(self) -> None:

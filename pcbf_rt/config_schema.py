@@ -94,6 +94,8 @@ MODEL_TABLES: dict[str, Table] = {
         Key("v_max", Number(gt=0), "speed limit [m/s] (ρ3 and the v ≤ v_max limit)",
             _ACC["v_max"]),
         Key("u_max", Number(gt=0), "input bound |u| ≤ u_max [m/s²]", _ACC["u_max"]),
+        Key("fused", Boolean(), "fill all rows in one pass (true) or piece by piece, the "
+            "reference path (false); the numbers are identical", _ACC["fused"]),
     ), doc="adaptive cruise (paper §4.1)"),
     "lmi": Table((
         Key("mu", Number(gt=0), "weight μ on ‖k̇‖²", _LMI["mu"]),

@@ -17,21 +17,31 @@ import numpy as np
 
 from pcbf_rt.backends.base import Backend, QpStatus, SolverOptions, make_backend
 from pcbf_rt.compiler import CompiledQP
-from pcbf_rt.constraints._checks import all_finite
 from pcbf_rt.constraints.barrier import MinBarrier
-from pcbf_rt.constraints.base import FloatArray, Layout, RowBlock, StepContext
+from pcbf_rt.constraints.base import FloatArray, Layout, RowBlock, StepContext, flat_view
 from pcbf_rt.constraints.inputs import InputRows
 from pcbf_rt.constraints.param import ParamRows
 from pcbf_rt.errors import InputError, ProblemError
 from pcbf_rt.fallback import Fallback
 from pcbf_rt.problem import Problem
-from pcbf_rt.record import InfeasiblePolicy, StepRecord, StepStatus
+from pcbf_rt.record import InfeasiblePolicy, RecordSpec, StepRecord, StepStatus
 
+_F64 = np.dtype(np.float64)
+_INF = math.inf
+_clock = time.perf_counter
 _GUARD_HALVINGS = 30
 GUARD_TOL = 1e-12
 """Margins above −GUARD_TOL pass the guard: rounding of ρ = 0 (e.g. d − p0 − ½v0² at a few
 metres, ulp ≈ 1e-15) must not halve a step whose barrier rows counted on the full k̇
 (measured: a start exactly on ρ1 = 0 had its first step halved and h0 fell to −4e-4)."""
+
+
+PHASES = ("checks", "dynamics", "rows", "solver", "guard", "record")
+"""The parts of one call timed by :meth:`SafetyFilter.record_phases`: input checks; f(x) and
+g(x) (only when a block reads them); row filling (every block's model evaluation — pieces, ρ,
+R(k) — and rows, the finiteness check, q); the solver (solves with their verification,
+refinement rounds, fallback); the blocks' reports, the retraction and the sample-exact guard;
+and the record."""
 
 
 class SafetyFilter:
@@ -107,18 +117,28 @@ class SafetyFilter:
         self.rho_rows = ParamRows(rho, problem.alpha_rho_fn)
         blocks: list[RowBlock] = [InputRows(problem.inputs), self.barrier, self.rho_rows,
                                   *extra]
-        self.qp = CompiledQP(self.layout, blocks, problem.W, problem.mu, problem.V)
-        self._guarded = [b for b in blocks if type(b).guard_margin is not RowBlock.guard_margin]
         self._refining = [b for b in blocks if type(b).refine is not RowBlock.refine]
         self._reporting = [b for b in blocks if b.report_names]
         self.report_names: tuple[str, ...] = tuple(n for b in self._reporting
                                                    for n in b.report_names)
+        # one snapshot buffer per step: the record's arrays are views of its copy, and
+        # k, k_next, piece values, ρ values and reports live in it in place
+        n_pieces, n_rho = len(self.barrier.pieces), len(self.rho_rows.constraints)
+        self._spec = spec = RecordSpec.make(problem.n_u, space.tangent_dim, space.dim,
+                                            n_pieces, n_rho, len(self.report_names))
+        self._snap = snap = np.zeros(spec.size)
+        self._z_view = snap[:self.layout.n_z]
+        self._kdot_view = snap[spec.kdot]
+        self.barrier.use_buffers(snap[spec.pieces], snap[spec.imposed])
+        self.rho_rows.use_buffer(snap[spec.rho])
         self._report_views: list[FloatArray] = []
-        self._reports = np.zeros(len(self.report_names))
-        off = 0
+        off = spec.reports.start
         for b in self._reporting:
-            self._report_views.append(self._reports[off:off + len(b.report_names)])
+            self._report_views.append(snap[off:off + len(b.report_names)])
             off += len(b.report_names)
+        self.qp = CompiledQP(self.layout, blocks, problem.W, problem.mu, problem.V)
+        live = self.qp.fill_blocks
+        self._guarded = [b for b in live if type(b).guard_margin is not RowBlock.guard_margin]
         self.guard = guard
         self.max_refine_rounds = (sum(b.refine_rounds for b in blocks)
                                   if max_refine_rounds is None else max_refine_rounds)
@@ -135,14 +155,18 @@ class SafetyFilter:
             self.backend_name = backend
         self.backend.setup(self.qp)
         self.fallback = Fallback(self.qp, self.policy, fallback_backend, solver_options)
-        self._ctx = StepContext(self.layout, self.dt)
+        self._ctx = ctx = StepContext(self.layout, self.dt)
         self._retract = space.retract
-        self._k = problem.check_k(problem.k0 if k0 is None else k0, "k0")
-        self._k_next = np.zeros(space.dim)
+        self._k = snap[spec.k]
+        self._k[:] = problem.check_k(problem.k0 if k0 is None else k0, "k0")
+        ctx.k = self._k  # the step's k is read in place (never written by blocks)
+        self._k_next = snap[spec.k_next]
         self._dk = np.zeros(space.tangent_dim)
+        self._dk_flat = flat_view(self._dk)
         self._uref = np.zeros(problem.n_u)
-        self._x = np.zeros(problem.n_x)
+        self._x_shape, self._u_shape = (problem.n_x,), (problem.n_u,)
         self._t_last = -math.inf
+        self._marks: list[int] | None = None
         self.last: StepRecord | None = None
 
     # ------------------------------------------------------------------ state
@@ -178,29 +202,89 @@ class SafetyFilter:
         """
         k = self.problem.check_k(self.problem.k0 if k0 is None else k0, "k0")
         self._k[:] = k
+        self._k_next[:] = k
         self._t_last = -math.inf
         self.last = None
         self.backend.reset_warm_start()
         self.fallback.reset()
 
     # --------------------------------------------------------------- checking
-    def _vector(self, value: Any, size: int, argument: str, out: FloatArray) -> None:
-        if isinstance(value, np.ndarray) and value.dtype == np.float64:
-            arr = value
+    def _time(self, t: Any) -> float:
+        """``t`` as a float that is finite and not before the previous call's."""
+        try:
+            tf = float(t)
+        except (TypeError, ValueError):
+            raise InputError("t", f"must be a finite float [s], got {t!r}") from None
+        if not math.isfinite(tf):
+            raise InputError("t", f"must be finite, got {tf}")
+        if tf < self._t_last:
+            raise InputError("t", f"went backwards: {tf} < previous {self._t_last}")
+        return tf
+
+    def _vector(self, value: Any, size: int, argument: str, out: FloatArray) -> list[float]:
+        """Copy ``value`` into ``out`` after checking shape (size,) and finiteness.
+
+        Returns:
+            The values as Python floats.
+
+        Raises:
+            InputError: Naming ``argument``; ``out`` is untouched then.
+        """
+        arr: FloatArray | None
+        if type(value) is np.ndarray and value.dtype is _F64 and value.shape == (size,):
+            arr = value  # the common case: no conversion
+        elif type(value) is float and size == 1:
+            arr = None
         else:
             try:
                 arr = np.asarray(value, dtype=np.float64)
             except (TypeError, ValueError):
                 raise InputError(argument, f"must be a float vector of shape ({size},), got "
                                            f"{value!r}") from None
-        if arr.shape != (size,):
-            if arr.size == size and arr.ndim <= 1:
-                arr = arr.reshape(size)
-            else:
-                raise InputError(argument, f"must have shape ({size},), got {arr.shape}")
-        if not all_finite(arr):
-            raise InputError(argument, f"must be finite, got {arr.tolist()}")
-        out[:] = arr
+            if arr.shape != (size,):
+                if arr.size == size and arr.ndim <= 1:
+                    arr = arr.reshape(size)
+                else:
+                    raise InputError(argument, f"must have shape ({size},), got {arr.shape}")
+        vals: list[float] = [value] if arr is None else arr.tolist()
+        # a sum of floats is finite iff every term is, unless it overflows (then look closer)
+        if not math.isfinite(sum(vals)) and not all(map(math.isfinite, vals)):
+            raise InputError(argument, f"must be finite, got {vals}")
+        if arr is None:
+            out[0] = value
+        else:
+            np.copyto(out, arr)
+        return vals
+        if type(value) is float and size == 1:
+            vals = [value]
+        else:
+            try:
+                arr = np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise InputError(argument, f"must be a float vector of shape ({size},), got "
+                                           f"{value!r}") from None
+            if arr.shape != (size,):
+                if arr.size == size and arr.ndim <= 1:
+                    arr = arr.reshape(size)
+                else:
+                    raise InputError(argument, f"must have shape ({size},), got {arr.shape}")
+            vals = arr.tolist()
+        # a sum of floats is finite iff every term is, unless it overflows (then look closer)
+        if not math.isfinite(sum(vals)) and not all(map(math.isfinite, vals)):
+            raise InputError(argument, f"must be finite, got {vals}")
+        out[:] = vals
+        return vals
+
+    def record_phases(self, marks: list[int] | None) -> None:
+        """Append ``time.perf_counter_ns()`` stamps to ``marks`` during each call (or stop).
+
+        A call appends len(:data:`PHASES`) + 1 stamps: before the input checks, then after
+        each phase. For benchmarks (``pcbf_rt.bench.breakdown``); costs nothing when off.
+
+        Args:
+            marks: The list to append to, or None to stop recording.
+        """
+        self._marks = marks
 
     # ------------------------------------------------------------------- step
     def __call__(self, x: Any, u_ref: Any, t: float) -> FloatArray:
@@ -219,27 +303,51 @@ class SafetyFilter:
             ModelError: A user function failed, naming the constraint; state unchanged.
             InfeasibleError: The QP failed and the policy is ``"raise"``; state unchanged.
         """
+        marks = self._marks
+        if marks is not None:
+            marks.append(time.perf_counter_ns())
         ctx = self._ctx
-        problem = self.problem
-        try:
-            tf = float(t)
-        except (TypeError, ValueError):
-            raise InputError("t", f"must be a finite float [s], got {t!r}") from None
-        if not math.isfinite(tf):
-            raise InputError("t", f"must be finite, got {tf}")
-        if tf < self._t_last:
-            raise InputError("t", f"went backwards: {tf} < previous {self._t_last}")
-        self._vector(x, self.layout.n_x, "x", self._x)
-        self._vector(u_ref, self.layout.n_u, "u_ref", self._uref)
-        ctx.load(self._x, self._k, tf)
-        ctx.fx[:] = problem.drift(ctx.x)
-        ctx.gx[:] = problem.input_matrix(ctx.x)
         qp = self.qp
+        # fast paths inline (a float t, float64 vectors of the right shape); anything else, or
+        # a non-finite sum, goes through the checking helpers, which raise naming the argument
+        if type(t) is float and self._t_last <= t < _INF:
+            tf = t
+        else:
+            tf = self._time(t)
+        if type(x) is np.ndarray and x.dtype is _F64 and x.shape == self._x_shape:
+            xs = x.tolist()
+            if not math.isfinite(sum(xs)):
+                xs = self._vector(x, self.layout.n_x, "x", ctx.x)
+            else:
+                np.copyto(ctx.x, x)
+        else:
+            xs = self._vector(x, self.layout.n_x, "x", ctx.x)
+        if type(u_ref) is np.ndarray and u_ref.dtype is _F64 and u_ref.shape == self._u_shape:
+            us = u_ref.tolist()
+            if not math.isfinite(sum(us)):
+                us = self._vector(u_ref, self.layout.n_u, "u_ref", self._uref)
+            else:
+                np.copyto(self._uref, u_ref)
+        else:
+            us = self._vector(u_ref, self.layout.n_u, "u_ref", self._uref)
+        ctx.xs = xs
+        ctx.ks = self._k.tolist()
+        ctx.t = tf
+        if marks is not None:
+            marks.append(time.perf_counter_ns())
+        if qp.uses_dynamics:
+            problem = self.problem
+            ctx.fx[:] = problem.drift(ctx.x)
+            ctx.gx[:] = problem.input_matrix(ctx.x)
+        if marks is not None:
+            marks.append(time.perf_counter_ns())
         qp.fill(ctx)
-        qp.set_reference(self._uref)
+        qp.set_reference(self._uref, us)
+        if marks is not None:
+            marks.append(time.perf_counter_ns())
 
         backend = self.backend
-        t0 = time.perf_counter()
+        t0 = _clock()
         qp_status = backend.solve()
         iterations = backend.iterations
         solves = 1
@@ -267,32 +375,38 @@ class SafetyFilter:
             z, slack, extra, status = self.fallback.solve(tf, qp_status, error)
             iterations += extra
             solves += 1
-        solve_time = time.perf_counter() - t0
+        solve_time = _clock() - t0
         missed = missed or solve_time > self.deadline
+        if marks is not None:
+            marks.append(time.perf_counter_ns())
 
-        m = self.layout.n_u
         if self._reporting:
             np.copyto(ctx.z, z)
             for block, view in zip(self._reporting, self._report_views, strict=True):
                 block.report(view)
-        kdot = z[m:]
-        scale = self._advance_k(kdot, tf)
-        record = StepRecord(
-            t=tf, u=z[:m].copy(), kdot=kdot * scale, k=ctx.k.copy(), k_next=self._k_next.copy(),
-            status=status, qp_status=qp_status, h=float(self.barrier.values.min()),
-            pieces=self.barrier.values.copy(), imposed=self.barrier.imposed.copy(),
-            rho=self.rho_rows.values.copy(), slack=slack, iterations=iterations, solves=solves,
-            solve_time=solve_time, guard_scale=scale, error=error, deadline_missed=missed,
-            reports=self._reports.copy())
-        self._k[:] = self._k_next
+        self._z_view[:] = z
+        scale = self._advance_k(self._kdot_view, tf)
+        if marks is not None:
+            marks.append(time.perf_counter_ns())
+        record = StepRecord(tf, self._snap.copy(), self._spec, status, qp_status,
+                            self.barrier.h, slack, iterations, solves, solve_time, scale,
+                            error, missed)
+        np.copyto(self._k, self._k_next)
         self._t_last = tf
         self.last = record
+        if marks is not None:
+            marks.append(time.perf_counter_ns())
         return record.u
 
     def _advance_k(self, kdot: FloatArray, t: float) -> float:
-        """k_next = retract(k, s·dt·k̇) with the largest s ∈ {1, ½, ¼, …, 0} keeping ρ ≥ 0."""
+        """k_next = retract(k, s·dt·k̇) with the largest s ∈ {1, ½, ¼, …, 0} keeping ρ ≥ 0.
+
+        ``kdot`` (a view of the snapshot) is scaled by the returned s in place.
+        """
         retract = self._retract
-        np.multiply(kdot, self.dt, out=self._dk)
+        dt, dk = self.dt, self._dk_flat
+        for i, v in enumerate(kdot.tolist()):
+            dk[i] = v * dt
         retract(self._k, self._dk, self._k_next)
         if not self.guard or not self._guarded:
             return 1.0
@@ -303,9 +417,12 @@ class SafetyFilter:
                 if block.guard_margin(self._k_next, t_next) < -GUARD_TOL:
                     break
             else:
+                if scale != 1.0:
+                    kdot *= scale
                 return scale
             scale *= 0.5
             np.multiply(kdot, scale * self.dt, out=self._dk)
             retract(self._k, self._dk, self._k_next)
         self._k_next[:] = self._k
+        kdot *= 0.0
         return 0.0

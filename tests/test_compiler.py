@@ -22,7 +22,10 @@ def test_layout_of_the_acc_qp() -> None:
     qp = _acc_filter().qp
     assert qp.n_z == 3  # z = (u, ṗ0, v̇0)
     assert [(s.name, s.stop - s.start) for s in qp.spans] == [
-        ("inputs", 1), ("barrier", 4), ("rho", 3), ("stopping_cut", 1)]
+        ("inputs", 1), ("barrier", 4), ("rho", 3), ("stopping_cut", 1), ("acc_kernel", 0)]
+    # the kernel fills the barrier, ρ and cut rows in one pass; nothing else is fused
+    assert qp.fused == {"barrier", "rho", "stopping_cut"}
+    assert [b.name for b in qp.fill_blocks] == ["inputs", "acc_kernel"]
     # P = 2·blockdiag(W, μV) with W = 1, μ = 0.1, V = I (the paper's cost, eq. 14)
     assert np.array_equal(qp.P, np.diag([2.0, 0.2, 0.2]))
     assert qp.soft_rows.tolist() == [False] + [True] * 8

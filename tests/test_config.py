@@ -212,7 +212,7 @@ def test_minimal_acc_config_gets_the_paper_defaults() -> None:
     assert s.backend == "daqp"
     assert s.k0 == (-0.25, 1.0)
     assert dict(s.params) == {"mu": 0.1, "gamma_h": 5.0, "gamma_rho": 1.0, "v_max": 4.0,
-                              "u_max": 1.0}
+                              "u_max": 1.0, "fused": True}
     assert s.reference(3.0) == 1.0
     assert s.data["filter"]["solver"] == {"eps": 1e-9, "max_iter": 4000, "time_limit": 0.0}
     assert s.data["filter"]["infeasible"] == "slack"

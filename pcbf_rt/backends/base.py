@@ -22,6 +22,9 @@ from pcbf_rt.constraints._checks import all_finite
 from pcbf_rt.constraints.base import FloatArray
 from pcbf_rt.errors import BackendError, SolverError
 
+_SCALAR_ROWS = 48
+"""Up to this many rows the verification runs on Python floats (measured faster)."""
+
 
 class QpStatus(enum.Enum):
     """Outcome of one QP solve, common to all backends."""
@@ -117,7 +120,7 @@ class Backend(ABC):
         else:
             self.error = ""
             if status is QpStatus.SOLVED:
-                if not all_finite(self.z):
+                if not math.isfinite(sum(self.z.tolist())) and not all_finite(self.z):
                     self.error = "solver returned a non-finite solution"
                     status = QpStatus.ERROR
                 elif self.options.verify_tol > 0:
@@ -137,10 +140,17 @@ class Backend(ABC):
         assert qp is not None
         Az, gap, over = self._Az, self._gap, self._scale
         np.dot(qp.A, self.z, out=Az)
+        tol = self.options.verify_tol
+        if Az.size <= _SCALAR_ROWS:
+            # a few rows: Python floats beat four NumPy calls (NaN fails the chained test)
+            for a, lo, hi in zip(Az.tolist(), qp.lo.tolist(), qp.hi.tolist(), strict=True):
+                if not lo - tol <= a <= hi + tol:
+                    break
+            else:
+                return QpStatus.SOLVED
         np.subtract(qp.lo, Az, out=gap)
         np.subtract(Az, qp.hi, out=over)
         np.maximum(gap, over, out=gap)
-        tol = self.options.verify_tol
         if gap.max() <= tol:
             return QpStatus.SOLVED
         for row in np.flatnonzero(gap > tol):

@@ -41,13 +41,23 @@ class DaqpBackend(Backend):
             settings["time_limit"] = self.options.time_limit
         model.settings = settings
         self._model = model
+        self._update, self._solve_model = model.update, model.solve
+        self._update_args = (None, qp.q, qp.A, None, qp.lo)
 
     def _solve(self) -> QpStatus:
-        qp = self.qp
-        assert qp is not None
-        model = self._model
-        model.update(f=qp.q, A=qp.A, bupper=qp.hi, blower=qp.lo)
-        x, _, flag, info = model.solve()
+        # The model keeps pointers to qp's own buffers (setup copies nothing that is already
+        # contiguous float64), so one bounds argument refreshes both sides (update mask bit
+        # 8); positional arguments skip keyword parsing (0.3 µs of 1.3 measured).
+        self._update(*self._update_args)
+        x, fval, flag, info = self._solve_model()
+        if fval != fval:
+            # DAQP 0.11 returns NaN with exit flag 1 when a bound of a row in its working set
+            # has become ±inf since the last solve (e.g. a min-barrier piece switched off):
+            # start cold from the current data (measured on a 2-row QP; tests/test_fastpath.py)
+            qp = self.qp
+            assert qp is not None
+            self._new_model(qp)
+            x, fval, flag, info = self._solve_model()
         self.iterations = int(info["iterations"])
         status = _STATUS.get(int(flag), QpStatus.ERROR)
         if status is QpStatus.SOLVED:

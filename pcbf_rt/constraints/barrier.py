@@ -35,12 +35,15 @@ class BarrierPiece(ABC):
         n_rows: Rows this piece owns (1 for the plain CBF row).
         activity_margin: Impose the piece when h_j ≤ min_i h_i + margin; ``inf`` = always.
         sampled_margin: Sampled-data margin c_j in [1/s²] for the default row (see module doc).
+        uses_dynamics: Whether the piece's rows read f(x), g(x) (the default row does; a
+            piece with exact one-step rows may not need them).
     """
 
     name: str
     n_rows: int = 1
     activity_margin: float = INF
     sampled_margin: float = 0.0
+    uses_dynamics: bool = True
 
     @abstractmethod
     def value(self, x: FloatArray, k: FloatArray, t: float) -> float:
@@ -160,7 +163,9 @@ class MinBarrier(RowBlock):
     Attributes:
         pieces: The smooth pieces, in row order.
         values: Piece values at the last fill, shape (n_pieces,).
-        imposed: Whether each piece was imposed at the last fill, shape (n_pieces,).
+        imposed: Whether each piece was imposed at the last fill (1.0 / 0.0),
+            shape (n_pieces,).
+        h: The composite value min_j h_j at the last fill.
     """
 
     soft = True
@@ -182,11 +187,22 @@ class MinBarrier(RowBlock):
         self.alpha = alpha
         self.n_rows = sum(p.n_rows for p in pieces)
         self.values = np.zeros(len(pieces))
-        self.imposed = np.zeros(len(pieces), dtype=bool)
+        self.imposed = np.zeros(len(pieces))
+        self.h = INF
+        self.uses_dynamics = any(p.uses_dynamics for p in pieces)
         self._offsets = np.cumsum([0, *[p.n_rows for p in pieces]]).tolist()
         self._margins = [p.activity_margin for p in pieces]
         self._index = {id(p): j for j, p in enumerate(pieces)}
         self._views: list[tuple[FloatArray, FloatArray, FloatArray]] = []
+
+    def use_buffers(self, values: FloatArray, imposed: FloatArray) -> None:
+        """Keep piece values and imposed flags in caller-owned views (the filter's snapshot).
+
+        Args:
+            values: Shape (n_pieces,).
+            imposed: Shape (n_pieces,).
+        """
+        self.values, self.imposed = values, imposed
 
     def pattern(self, layout: Layout) -> BoolArray:
         """Every barrier row may touch every column of z."""
@@ -225,7 +241,7 @@ class MinBarrier(RowBlock):
         if not all_finite(out):
             bad = int(np.flatnonzero(~np.isfinite(out))[0])
             raise ModelError(self.pieces[bad].name, f"value is not finite ({out[bad]})")
-        return float(out.min())
+        return min(out.tolist())
 
     def is_imposed(self, piece: BarrierPiece) -> bool:
         """Whether ``piece`` is imposed this step (valid during and after :meth:`fill`)."""
@@ -233,7 +249,7 @@ class MinBarrier(RowBlock):
 
     def fill(self, ctx: StepContext) -> None:
         """Evaluate pieces, decide which are imposed, and fill their rows."""
-        hmin = self.evaluate(ctx.x, ctx.k, ctx.t, self.values)
+        self.h = hmin = self.evaluate(ctx.x, ctx.k, ctx.t, self.values)
         vals = self.values.tolist()
         flags = [v <= hmin + margin for v, margin in zip(vals, self._margins, strict=True)]
         self.imposed[:] = flags

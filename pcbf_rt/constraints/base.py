@@ -20,6 +20,15 @@ BoolArray = NDArray[np.bool_]
 INF = math.inf
 
 
+def flat_view(arr: FloatArray) -> memoryview[float]:
+    """A flat float memoryview sharing a C-contiguous float64 array's memory.
+
+    Item stores through it cost about a third of NumPy scalar stores (19 ns against 50 ns
+    measured), for hot paths that write a few numbers per step.
+    """
+    return arr.data.cast("B").cast("d")
+
+
 @dataclass(frozen=True, slots=True)
 class Layout:
     """Column layout of the decision vector z = (u, k̇).
@@ -102,6 +111,14 @@ class RowBlock(ABC):
     """Most re-solves this block's :meth:`refine` may request per step."""
     report_names: tuple[str, ...] = ()
     """Names of the numbers :meth:`report` writes (e.g. ``"R1.lambda_min"``); CSV columns."""
+    fuses: tuple[str, ...] = ()
+    """Names of other blocks whose :meth:`fill` and :meth:`guard_margin` this block performs
+    in one pass (a fused fast path, design §2): the compiler hands it those blocks through
+    :meth:`attach` and no longer fills them itself. The fused blocks keep their rows, values
+    and names; only who computes them changes."""
+    uses_dynamics: bool = True
+    """Whether :meth:`fill` reads ``ctx.fx`` / ``ctx.gx``; f(x) and g(x) are evaluated on a
+    step only if some block does."""
 
     A: FloatArray
     lo: FloatArray
@@ -129,6 +146,13 @@ class RowBlock(ABC):
         self.A = A
         self.lo = lo
         self.hi = hi
+
+    def attach(self, fused: dict[str, RowBlock]) -> None:
+        """Receive the blocks named in :attr:`fuses` (bound already; called once).
+
+        Args:
+            fused: The fused blocks by name.
+        """
 
     @abstractmethod
     def fill(self, ctx: StepContext) -> None:

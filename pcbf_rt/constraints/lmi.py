@@ -244,6 +244,7 @@ class LmiRows(RowBlock):
         if not (math.isfinite(tol) and tol > 0):
             raise ProblemError(f"refinement tol must be finite and > 0, got {tol!r}")
         self.name = name
+        self.uses_dynamics = False
         self.constraints = tuple(constraints)
         self.gamma = float(gamma)
         self.n_refine = n_refine

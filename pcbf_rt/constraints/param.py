@@ -142,8 +142,13 @@ class ParamRows(RowBlock):
         self.alpha = alpha
         self.n_rows = sum(c.n_rows for c in constraints)
         self.values = np.zeros(len(constraints))
+        self.uses_dynamics = False
         self._offsets = np.cumsum([0, *[c.n_rows for c in constraints]]).tolist()
         self._views: list[tuple[FloatArray, FloatArray, FloatArray]] = []
+
+    def use_buffer(self, values: FloatArray) -> None:
+        """Keep the ρ values in a caller-owned view (the filter's snapshot), shape (n,)."""
+        self.values = values
 
     def pattern(self, layout: Layout) -> BoolArray:
         """Parameter rows touch only the k̇ columns."""

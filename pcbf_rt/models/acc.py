@@ -61,6 +61,7 @@ from pcbf_rt.constraints.base import INF, BoolArray, FloatArray, Layout, RowBloc
 from pcbf_rt.constraints.inputs import InputPolytope
 from pcbf_rt.constraints.param import ParamConstraint
 from pcbf_rt.errors import ProblemError
+from pcbf_rt.models.acc_kernel import AccKernel
 from pcbf_rt.problem import Problem
 from pcbf_rt.signals import Constant, Minimum, Signal
 from pcbf_rt.signals import Linear as LinearSignal
@@ -239,6 +240,7 @@ class StoppingCut(RowBlock):
 
     def __init__(self, stopping: StoppingPiece, leader: LeaderConstraint) -> None:
         self.name = "stopping_cut"
+        self.uses_dynamics = False
         self.n_rows = 1
         self.stopping = stopping
         self.leader = leader
@@ -272,9 +274,10 @@ class AccParameters:
 
     def retract(self, k: FloatArray, dk: FloatArray, out: FloatArray) -> None:
         """Write R(k, dk) into ``out`` (see the module doc)."""
-        db = float(dk[1])
-        out[0] = k[0] + dk[0] - 0.5 * db * db
-        out[1] = k[1] + db
+        p0, v0 = k.tolist()
+        da, db = dk.tolist()
+        out[0] = p0 + da - 0.5 * db * db
+        out[1] = v0 + db
 
     def __repr__(self) -> str:
         return "AccParameters()"
@@ -331,6 +334,7 @@ def make_problem(
     v_max: float = 4.0,
     u_max: float = 1.0,
     k0: tuple[float, float] = (-0.25, 1.0),
+    fused: bool = True,
 ) -> Problem:
     """Build the adaptive-cruise PCBF-QP (eq. 14) for a leader profile.
 
@@ -342,6 +346,8 @@ def make_problem(
         v_max: Speed limit [m/s] (paper: 4).
         u_max: Input bound: u ∈ [−u_max, u_max] [m/s²] (paper: 1).
         k0: Initial parameter (p0, v0) (paper: (−0.25, 1)).
+        fused: Fill all rows in one pass (:class:`~pcbf_rt.models.acc_kernel.AccKernel`);
+            False fills them piece by piece (the reference path, identical numbers).
 
     Returns:
         The problem; ``k0`` is its default initial parameter.
@@ -360,7 +366,7 @@ def make_problem(
     return Problem(
         f=lambda x: _A @ x, g=lambda x: _B, n_x=2,
         inputs=InputPolytope.box(-u_max, u_max), params=AccParameters(), barrier=pieces, rho=rho,
-        blocks=[StoppingCut(stopping, leader_rho)],
+        blocks=[StoppingCut(stopping, leader_rho), *([AccKernel()] if fused else [])],
         mu=mu, alpha=gamma_h, alpha_rho=gamma_rho, k0=k0,
         state_names=("p", "v"), input_names=("u",), param_names=("p0", "v0"), name="acc")
 

@@ -196,6 +196,7 @@ class EllipseBarrier(BarrierPiece):
         self.u_abs = max(abs(u_min), abs(u_max))
         self.rate_limit = rate_limit
         self.sampled = sampled
+        self.uses_dynamics = not sampled
         self._P = np.zeros((2, 2))
         self._K = np.zeros((1, 2))
         self._a = np.zeros(2)
@@ -252,6 +253,7 @@ class RateLimit(RowBlock):
 
     def __init__(self, kappa: float) -> None:
         self.name = "rate_limit"
+        self.uses_dynamics = False
         self.n_rows = 3
         self.kappa = kappa
 
