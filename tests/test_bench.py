@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from pcbf_rt.bench import breakdown, measure, methods, scenarios, stats
+from pcbf_rt.filter import PHASES
 
 ROOT = Path(__file__).resolve().parents[1]
 FIELDS = {"scenario": str, "method": str, "n": int, "p50_us": float, "p90_us": float,
@@ -114,7 +115,7 @@ def test_floor_solves_the_same_qp_as_the_library(name: str) -> None:
     assert np.max(np.abs(us["pcbf_rt:daqp"] - us["floor:daqp"])) <= 1e-9
 
 
-def test_breakdown_replica_matches_the_call() -> None:
+def test_breakdown_stamps_every_phase_without_changing_the_call() -> None:
     sc = scenarios.all_scenarios()["lmi_double_integrator"]
     refs = sc.references(120)
     plain, replica = methods.make("pcbf_rt:daqp", sc), methods.make("pcbf_rt:daqp", sc)
@@ -127,7 +128,10 @@ def test_breakdown_replica_matches_the_call() -> None:
     measure.replay(replica, sc, refs, 120, lat, u2)
     assert np.array_equal(u1, u2)
     assert all(len(col) == 120 for col in samples.values())
-    assert {"solver", "verify", "fill:barrier", "fill:lmi", "refine", "record"} <= set(samples)
+    assert set(samples) == {"total", *PHASES}
+    parts = np.sum([samples[p] for p in PHASES], axis=0)
+    assert np.array_equal(parts, samples["total"])  # the phases tile the call
+    assert min(samples["solver"]) > 0 and min(samples["rows"]) > 0
 
 
 def test_summarize_percentiles_and_misses() -> None:

@@ -77,7 +77,7 @@ def breakdown_tables(breakdown: list[dict[str, Any]], method: str = "pcbf_rt:daq
                   f"| plain call (timed replays) | | {_f(b['plain_call_mean_us'])} | "
                   f"{_f(b['plain_call_p50_us'])} | |", ""]
     lines += ["Group sums of the mean per call (µs) for every library method. `matches`: a fresh "
-              "filter driven through the replica returned the same u at every step as a fresh "
+              "filter called with phase stamps on returned the same u at every step as a fresh "
               "filter called plainly. `after reset()`: max abs Δu between the first timed replay "
               "(warm-up, then `reset()`) and a fresh filter's replay — nonzero where the solver "
               "keeps state across `reset()`:", "",
@@ -282,8 +282,8 @@ def markdown(doc: dict[str, Any]) -> str:
     for sc in dict.fromkeys(r["scenario"] for r in doc["results"]):
         lines += [f"## {sc}", "", *results_table(doc["results"], sc), ""]
     if doc.get("breakdown"):
-        lines += ["## Where one call's time goes (instrumented replica of "
-                  "`SafetyFilter.__call__`)", "", *breakdown_tables(doc["breakdown"]), ""]
+        lines += ["## Where one call's time goes (the filter's own phase stamps, "
+                  "`SafetyFilter.record_phases`)", "", *breakdown_tables(doc["breakdown"]), ""]
     if doc.get("alloc"):
         lines += ["## Allocation (tracemalloc)", "", *alloc_table(doc["alloc"]), ""]
     if doc.get("scaling"):
