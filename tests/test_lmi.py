@@ -322,3 +322,45 @@ def test_triple_integrator_closed_loop_with_three_3x3_lmis(backend: str) -> None
     assert traj.status.count("optimal") >= 0.99 * traj.steps
     names = traj.report_names
     assert names[:5] == ("R1.eig0", "R1.eig1", "R1.eig2", "R1.lambda_min_exact", "R1.rounds")
+
+
+def _rows_after(block: LmiRows, n_kd: int, kdots: list[np.ndarray], numpy_path: bool):
+    """Rows after a fill and one refine per k̇ (the r = 2 float path or forced NumPy)."""
+    _, _, A, lo, _, ctx = bound_block(block, n_kd)
+    if numpy_path:
+        for s in block._states:
+            s.small = None
+    block.fill(ctx)
+    out = [(A.copy(), lo.copy())]
+    reports = np.zeros(len(block.report_names))
+    for kd in kdots:
+        ctx.z[:] = np.concatenate([[0.0], kd])
+        block.refine(ctx)
+        block.report(reports)
+        out.append((A.copy(), lo.copy(), reports.copy(), block.guard_margin(ctx.k, 0.0)))
+    return out
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_2x2_float_path_matches_the_numpy_path(seed: int) -> None:
+    """Every LMI of §4.2 is 2×2 and takes the float path (``lmi_small``); on random 2×2 data
+    (time-varying half the time, several LMIs, some singular) it writes the same cuts,
+    refinement rows, reports and guard margin as the general NumPy path, to rounding:
+    1e-12·(1 + |value|), a few ulps of the O(1–10) sums involved."""
+    rng = np.random.default_rng(seed)
+    n_kd = int(rng.integers(1, 6))
+    lmis = []
+    for j in range(int(rng.integers(1, 4))):
+        G = rng.normal(size=(2, int(rng.integers(0, 3))))
+        dR = np.array([sym(rng, 2) for _ in range(n_kd)])
+        dRt = sym(rng, 2) if rng.random() < 0.5 else None
+        lmis.append(DataLmi(f"R{j}", G @ G.T, dR, dRt))
+    kdots = [rng.normal(scale=3.0, size=n_kd) for _ in range(4)]
+    fast = _rows_after(LmiRows(lmis, 5.0, n_refine=4), n_kd, kdots, numpy_path=False)
+    slow = _rows_after(LmiRows(lmis, 5.0, n_refine=4), n_kd, kdots, numpy_path=True)
+    for a, b in zip(fast, slow, strict=True):
+        for x, y in zip(a, b, strict=True):
+            x, y = np.asarray(x), np.asarray(y)
+            finite = np.isfinite(y)
+            assert np.array_equal(finite, np.isfinite(x))
+            assert np.all(np.abs(x[finite] - y[finite]) <= 1e-12 * (1.0 + np.abs(y[finite])))

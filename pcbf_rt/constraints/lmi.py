@@ -22,152 +22,39 @@ the cone. Backtracking is a last resort: it also shrinks the barrier's k-terms, 
 (10 refinement rows, tol 1e-6) are chosen so that it never fired in any measured replay.
 ``docs/lmi.md`` records the measurements behind the defaults.
 
-Hot path: every buffer is preallocated at compile time; 2×2 eigen-decompositions use the closed
-form of :func:`sym_eig`, larger ones ``numpy.linalg.eigh``.
+Hot path: every buffer is preallocated at compile time; 2×2 LMIs run on Python floats
+(:mod:`pcbf_rt.constraints.lmi_small`: closed-form eigen-decomposition, cuts and refinement),
+larger ones on NumPy with ``numpy.linalg.eigh``.
 """
 
 from __future__ import annotations
 
 import math
-from abc import ABC, abstractmethod
-from collections.abc import Callable, Sequence
-from typing import Any
+from collections.abc import Sequence
 
 import numpy as np
 
-from pcbf_rt.constraints._checks import call_array
-from pcbf_rt.constraints.base import INF, BoolArray, FloatArray, Layout, RowBlock, StepContext
+from pcbf_rt.constraints.base import (
+    INF,
+    BoolArray,
+    FloatArray,
+    Layout,
+    RowBlock,
+    StepContext,
+    flat_view,
+)
+from pcbf_rt.constraints.lmi_small import Small2, eig2, quad
+from pcbf_rt.constraints.matrix_constraint import LmiConstraint, MatrixConstraint, sym_eig
 from pcbf_rt.errors import ModelError, ProblemError
+
+__all__ = ["DEFAULT_N_REFINE", "DEFAULT_TOL", "LmiConstraint", "LmiRows", "MatrixConstraint",
+           "sym_eig"]
 
 DEFAULT_N_REFINE = 10
 """Refinement rows per LMI: |u − u_SDP| ≤ 7e-5 on the §4.2 replays and no guard backtracking."""
 DEFAULT_TOL = 1e-6
 """Refinement stops once λ_min(Ṙ(k̇*) + γ_R R) ≥ −tol; tighter (1e-8) made DAQP cycle on the
 nearly parallel last cuts (docs/lmi.md)."""
-
-
-def sym_eig(M: FloatArray, w: FloatArray, V: FloatArray) -> None:
-    """Ascending eigenvalues ``w`` and orthonormal eigenvectors ``V`` (columns) of symmetric M.
-
-    2×2 matrices (every LMI of §4.2) use the closed form through the rotation angle
-    θ = ½·atan2(2m12, m11 − m22), which is exact to rounding and ~20× cheaper than LAPACK
-    through numpy; larger ones call ``numpy.linalg.eigh``.
-
-    Args:
-        M: Symmetric matrix, shape (r, r) (only the upper triangle is read for r = 2).
-        w: Output eigenvalues, shape (r,).
-        V: Output eigenvectors, shape (r, r).
-    """
-    if M.shape[0] == 2:
-        a, b, d = float(M[0, 0]), float(M[0, 1]), float(M[1, 1])
-        mean, half = 0.5 * (a + d), 0.5 * (a - d)
-        rad = math.hypot(half, b)
-        theta = 0.5 * math.atan2(b, half)
-        c, s = math.cos(theta), math.sin(theta)
-        w[0], w[1] = mean - rad, mean + rad
-        V[0, 0], V[1, 0] = -s, c
-        V[0, 1], V[1, 1] = c, s
-        return
-    lam, vec = np.linalg.eigh(M)
-    w[:] = lam
-    V[:] = vec
-
-
-class MatrixConstraint(ABC):
-    """One matrix-valued parameter constraint R(k, t) ⪰ 0, R ∈ S^r.
-
-    Attributes:
-        name: Unique name (report columns are ``<name>.eig0`` …).
-        size: r, the side of R.
-        time_varying: Whether ∂R/∂t can be nonzero (otherwise it is never evaluated).
-        depends_on: Tangent coordinates l with ∂R/∂k_l possibly ≠ 0 (None = all); the rows'
-            sparsity pattern is declared from it.
-    """
-
-    name: str
-    size: int
-    time_varying: bool = False
-    depends_on: Sequence[int] | None = None
-
-    @abstractmethod
-    def evaluate(self, k: FloatArray, t: float, R: FloatArray, dR: FloatArray,
-                 dRt: FloatArray) -> None:
-        """Write R(k, t) and its derivatives in place.
-
-        Args:
-            k: Parameter, shape (n_k,).
-            t: Time in [s].
-            R: Output R(k, t), shape (r, r), symmetric.
-            dR: Output ∂R/∂k_l for every tangent coordinate l, shape (n_kd, r, r).
-            dRt: Output ∂R/∂t in [1/s], shape (r, r) (left untouched if not time-varying).
-        """
-
-    def value(self, k: FloatArray, t: float, R: FloatArray) -> None:
-        """Write R(k, t) into ``R`` (shape (r, r)); the guard calls this on candidate k.
-
-        The default evaluates everything into scratch buffers; override when R is cheaper alone.
-        """
-        dR, dRt = self._scratch
-        self.evaluate(k, t, R, dR, dRt)
-
-    _n_kd: int = 0
-    _scratch: tuple[FloatArray, FloatArray] = (np.zeros((0, 0, 0)), np.zeros((0, 0)))
-
-    def set_dims(self, n_kd: int) -> None:
-        """Record the tangent dimension and allocate scratch (called at compile time)."""
-        self._n_kd = n_kd
-        self._scratch = (np.zeros((n_kd, self.size, self.size)), np.zeros((self.size, self.size)))
-
-
-class LmiConstraint(MatrixConstraint):
-    """An LMI constraint defined by user callables of ``(k, t)`` (checked each call)."""
-
-    def __init__(
-        self,
-        name: str,
-        size: int,
-        value: Callable[[FloatArray, float], Any],
-        grad_k: Callable[[FloatArray, float], Any],
-        grad_t: Callable[[FloatArray, float], Any] | None = None,
-        *,
-        depends_on: Sequence[int] | None = None,
-    ) -> None:
-        """Create the constraint.
-
-        Args:
-            name: Unique name.
-            size: r ≥ 1.
-            value: R(k, t) → shape (r, r), symmetric.
-            grad_k: ∂R/∂k_l stacked → shape (n_kd, r, r) (see ``pcbf_rt.matrix`` helpers).
-            grad_t: ∂R/∂t → shape (r, r); omit when time-invariant.
-            depends_on: See :class:`MatrixConstraint`.
-        """
-        if not (isinstance(size, int) and size >= 1):
-            raise ProblemError(f"LMI {name!r}: size must be a positive integer, got {size!r}")
-        self.name = name
-        self.size = size
-        self._value = value
-        self._grad_k = grad_k
-        self._grad_t = grad_t
-        self.time_varying = grad_t is not None
-        self.depends_on = depends_on
-
-    def evaluate(self, k: FloatArray, t: float, R: FloatArray, dR: FloatArray,
-                 dRt: FloatArray) -> None:
-        """Call the user functions and copy their checked results into the buffers."""
-        r = self.size
-        self.value(k, t, R)
-        dR[:] = call_array(self.name, "grad_k", self._grad_k, (self._n_kd, r, r), k, t)
-        if self._grad_t is not None:
-            dRt[:] = call_array(self.name, "grad_t", self._grad_t, (r, r), k, t)
-
-    def value(self, k: FloatArray, t: float, R: FloatArray) -> None:
-        """Write the checked, symmetric R(k, t) into ``R``."""
-        r = self.size
-        val = call_array(self.name, "value", self._value, (r, r), k, t)
-        if not np.allclose(val, val.T, rtol=1e-10, atol=1e-12):
-            raise ModelError(self.name, "value must be a symmetric matrix")
-        R[:] = val
 
 
 class _State:
@@ -197,6 +84,12 @@ class _State:
         self.n_refine = n_refine
         self.A = np.zeros((0, 0))
         self.lo = np.zeros(0)
+        self.row0 = 0
+        self.cols: tuple[int, ...] = ()
+        self.small: Small2 | None = None
+        self.lam_at: tuple[list[float] | None, float] = (None, 0.0)
+        """λ_min(Ṙ(k̇) + γ_R R) last computed by refine, with the k̇ it was computed at."""
+        self.eig_f = flat_view(self.eig)
 
 
 class LmiRows(RowBlock):
@@ -280,7 +173,10 @@ class LmiRows(RowBlock):
                                        f"[0, {n_kd})")
             stop = row + c.size + self.n_refine
             mask[row:stop, [m + l for l in cols]] = True
-            self._states.append(_State(c, n_kd, self.n_refine))
+            s = _State(c, n_kd, self.n_refine)
+            s.row0, s.cols = row, tuple(cols)
+            s.small = Small2(s.cols) if c.size == 2 else None
+            self._states.append(s)
             row = stop
         return mask
 
@@ -289,6 +185,7 @@ class LmiRows(RowBlock):
         super().bind(A, lo, hi)
         hi[:] = INF
         lo[:] = -INF
+        self._Af, self._lof, self._nz = flat_view(A), flat_view(lo), A.shape[1]
         row = 0
         for s in self._states:
             stop = row + s.r + self.n_refine
@@ -309,6 +206,9 @@ class LmiRows(RowBlock):
                 raise
             except Exception as exc:  # a user model may raise anything: name the LMI
                 raise ModelError(c.name, f"evaluate raised {type(exc).__name__}: {exc}") from exc
+            if s.small is not None:
+                self._fill_small(s, s.small)
+                continue
             if not math.isfinite(float(s.R.sum()) + float(s.dR_flat.sum())):
                 raise ModelError(c.name, "R or ∂R/∂k is not finite")
             sym_eig(s.R, s.eig, s.V)
@@ -326,6 +226,36 @@ class LmiRows(RowBlock):
             lo[r:] = -INF
             s.used = 0
 
+    def _write_row(self, s: _State, row: int, coefs: list[float], lo: float) -> None:
+        """Row ``row`` of the block: ``coefs`` on the LMI's k̇ columns, lower bound ``lo``."""
+        Af, off = self._Af, row * self._nz + self._m
+        for l, v in zip(s.cols, coefs, strict=True):
+            Af[off + l] = v
+        self._lof[row] = lo
+
+    def _fill_small(self, s: _State, sm: Small2) -> None:
+        """The r = 2 cuts on floats (``lmi_small``); refinement rows of the last step parked."""
+        c = s.c
+        sm.load(s.R, s.dR_flat, s.dRt if c.time_varying else None)
+        l0, l1, cs, sn = eig2(sm.R)
+        cut0, cut1 = sm.cut(-sn, cs), sm.cut(cs, sn)
+        lo0, lo1 = -self.gamma * l0, -self.gamma * l1
+        if c.time_varying:
+            lo0 -= quad(sm.dRt, -sn, cs)
+            lo1 -= quad(sm.dRt, cs, sn)
+        if not math.isfinite(lo0 + lo1 + sum(cut0) + sum(cut1)):
+            raise ModelError(c.name, "R or ∂R/∂k is not finite")
+        s.eig_f[0], s.eig_f[1] = l0, l1
+        row = s.row0
+        self._write_row(s, row, cut0, lo0)
+        self._write_row(s, row + 1, cut1, lo1)
+        row += 2
+        lof = self._lof  # park last step's refinement rows (−∞: their coefficients are moot)
+        for i in range(row, row + s.used):
+            lof[i] = -INF
+        s.used = 0
+        s.lam_at = (None, 0.0)
+
     def _exact(self, s: _State, kdot: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Eigen-decomposition of M = Ṙ(k̇) + γ_R R (eq. 25) at ``kdot``."""
         np.matmul(kdot, s.dR_flat, out=s.M_flat)
@@ -338,9 +268,25 @@ class LmiRows(RowBlock):
     def refine(self, ctx: StepContext) -> bool:
         """Add the cut of λ_min(Ṙ(k̇*) + γ_R R) for every LMI where it is < −tol."""
         kdot = ctx.z[self._m:]
+        kd = kdot.tolist()
         changed = False
         for s in self._states:
             if s.used >= s.n_refine:
+                continue
+            sm = s.small
+            if sm is not None:
+                tv = s.c.time_varying
+                lam, _, cs, sn = eig2(sm.rate(kd, self.gamma, tv))
+                s.lam_at = (kd, lam)
+                if lam >= -self.tol:
+                    continue
+                x, y = -sn, cs
+                rhs = -self.gamma * quad(sm.R, x, y)
+                if tv:
+                    rhs -= quad(sm.dRt, x, y)
+                self._write_row(s, s.row0 + s.r + s.used, sm.cut(x, y), rhs)
+                s.used += 1
+                changed = True
                 continue
             w, V = self._exact(s, kdot)
             if w[0] >= -self.tol:
@@ -363,11 +309,19 @@ class LmiRows(RowBlock):
         """Per LMI: eigenvalues of R (ascending), λ_min(Ṙ(k̇) + γ_R R), rounds used."""
         ctx = self._ctx  # the filter reports with ctx.z = the chosen solution
         kdot = ctx.z[self._m:] if ctx is not None else None
+        kd = kdot.tolist() if kdot is not None else []
         i = 0
         for s in self._states:
             out[i:i + s.r] = s.eig
             i += s.r
-            out[i] = self._exact(s, kdot)[0][0] if kdot is not None else math.nan
+            if kdot is None:
+                out[i] = math.nan
+            elif s.small is not None:
+                at, lam = s.lam_at  # refine's last evaluation is usually at the final k̇
+                out[i] = lam if at == kd else eig2(s.small.rate(kd, self.gamma,
+                                                                s.c.time_varying))[0]
+            else:
+                out[i] = self._exact(s, kdot)[0][0]
             out[i + 1] = s.used
             i += 2
 
@@ -385,8 +339,12 @@ class LmiRows(RowBlock):
             return best
         for s in self._states:
             s.c.value(k, t, s.guard_R)
-            sym_eig(s.guard_R, s.wM, s.VM)
-            lam = float(s.wM[0])
+            if s.r == 2:
+                (a, b), (_, d) = s.guard_R.tolist()
+                lam = eig2((a, b, d))[0]
+            else:
+                sym_eig(s.guard_R, s.wM, s.VM)
+                lam = float(s.wM[0])
             if lam < best:
                 best = lam
         return best
