@@ -195,7 +195,7 @@ def test_sampled_row_is_sufficient_for_the_exact_one_step_inequality(seed, dt, g
     x = rng.normal(scale=rng.uniform(0.01, 2.0), size=2)
     layout = Layout(n_x=2, n_u=1, n_k=6, n_kd=6)
     ctx = StepContext(layout, dt)
-    ctx.x[:], ctx.k[:] = x, k
+    ctx.load(x, k, 0.0)
     h = piece.value(x, k, 0.0)
     group = MinBarrier([piece], Linear(gamma))
     A, lo, hi = np.zeros((1, 7)), np.zeros(1), np.zeros(1)

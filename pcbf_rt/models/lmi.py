@@ -76,15 +76,8 @@ DEFAULT_RATE_LIMIT = 5.0
 A = np.array([[0.0, 1.0], [0.0, 0.0]])
 B = np.array([[0.0], [1.0]])
 _EP = PACKING.field("P").basis            # ∂P/∂P_l, shape (3, 2, 2)
+_EP_FLAT = tuple(_EP.reshape(-1).tolist())
 _B_, _P_ = 0, slice(1, 4)
-
-
-def _unpack(k: FloatArray, P: FloatArray, K: FloatArray) -> float:
-    """Unpack k into P (2, 2) and K (1, 2) in place; return b."""
-    P[0, 0], P[0, 1], P[1, 1] = k[1], k[2], k[3]
-    P[1, 0] = k[2]
-    K[0, 0], K[0, 1] = k[4], k[5]
-    return float(k[0])
 
 
 class LyapunovLmi(MatrixConstraint):
@@ -106,22 +99,20 @@ class LyapunovLmi(MatrixConstraint):
 
     def value(self, k: FloatArray, t: float, R: FloatArray) -> None:
         """Write R1(k) into ``R``."""
-        p1, p2, p3, k1, k2 = float(k[1]), float(k[2]), float(k[3]), float(k[4]), float(k[5])
-        R[0, 0] = 2.0 * p2 * k1
-        R[0, 1] = R[1, 0] = -p1 + p2 * k2 + p3 * k1
-        R[1, 1] = 2.0 * (p3 * k2 - p2)
+        _, p1, p2, p3, k1, k2 = k.tolist()
+        _sym2(R, 2.0 * p2 * k1, -p1 + p2 * k2 + p3 * k1, 2.0 * (p3 * k2 - p2))
 
     def evaluate(self, k: FloatArray, t: float, R: FloatArray, dR: FloatArray,
                  dRt: FloatArray) -> None:
         """R1 and ∂R1/∂k = −(E_l A_cl + A_clᵀE_l) for P, P B F_l + (P B F_l)ᵀ for K."""
-        self.value(k, t, R)
-        p2, p3, k1, k2 = float(k[2]), float(k[3]), float(k[4]), float(k[5])
-        dR[0] = 0.0
-        _sym2(dR[1], 0.0, -1.0, 0.0)
-        _sym2(dR[2], 2.0 * k1, k2, -2.0)
-        _sym2(dR[3], 0.0, k1, 2.0 * k2)
-        _sym2(dR[4], 2.0 * p2, p3, 0.0)
-        _sym2(dR[5], 0.0, p2, 2.0 * p3)
+        _, p1, p2, p3, k1, k2 = k.tolist()
+        _sym2(R, 2.0 * p2 * k1, -p1 + p2 * k2 + p3 * k1, 2.0 * (p3 * k2 - p2))
+        dR.reshape(-1)[:] = (0.0, 0.0, 0.0, 0.0,
+                             0.0, -1.0, -1.0, 0.0,
+                             2.0 * k1, k2, k2, -2.0,
+                             0.0, k1, k1, 2.0 * k2,
+                             2.0 * p2, p3, p3, 0.0,
+                             0.0, p2, p2, 2.0 * p3)
 
 
 class InputLmi(MatrixConstraint):
@@ -137,24 +128,24 @@ class InputLmi(MatrixConstraint):
 
     def value(self, k: FloatArray, t: float, R: FloatArray) -> None:
         """Write R2(k) into ``R``."""
-        b, k1, k2 = float(k[0]), float(k[4]), float(k[5])
-        R[0, 0] = k[1] - 2.0 * b * k1 * k1
-        R[0, 1] = R[1, 0] = k[2] - 2.0 * b * k1 * k2
-        R[1, 1] = k[3] - 2.0 * b * k2 * k2
+        b, p1, p2, p3, k1, k2 = k.tolist()
+        _sym2(R, p1 - 2.0 * b * k1 * k1, p2 - 2.0 * b * k1 * k2, p3 - 2.0 * b * k2 * k2)
 
     def evaluate(self, k: FloatArray, t: float, R: FloatArray, dR: FloatArray,
                  dRt: FloatArray) -> None:
         """R2 and its derivatives (class doc)."""
-        self.value(k, t, R)
-        b, k1, k2 = float(k[0]), float(k[4]), float(k[5])
-        _sym2(dR[0], -2.0 * k1 * k1, -2.0 * k1 * k2, -2.0 * k2 * k2)
-        dR[_P_] = _EP
-        _sym2(dR[4], -4.0 * b * k1, -2.0 * b * k2, 0.0)
-        _sym2(dR[5], 0.0, -2.0 * b * k1, -4.0 * b * k2)
+        b, p1, p2, p3, k1, k2 = k.tolist()
+        _sym2(R, p1 - 2.0 * b * k1 * k1, p2 - 2.0 * b * k1 * k2, p3 - 2.0 * b * k2 * k2)
+        d12 = -2.0 * k1 * k2
+        e12, f12 = -2.0 * b * k2, -2.0 * b * k1
+        dR.reshape(-1)[:] = (-2.0 * k1 * k1, d12, d12, -2.0 * k2 * k2,
+                             *_EP_FLAT,
+                             -4.0 * b * k1, e12, e12, 0.0,
+                             0.0, f12, f12, -4.0 * b * k2)
 
 
 def _sym2(M: FloatArray, m11: float, m12: float, m22: float) -> None:
-    M[0, 0], M[0, 1], M[1, 0], M[1, 1] = m11, m12, m12, m22
+    M.reshape(-1)[:] = (m11, m12, m12, m22)
 
 
 class StateLmi(MatrixConstraint):
@@ -171,15 +162,14 @@ class StateLmi(MatrixConstraint):
 
     def value(self, k: FloatArray, t: float, R: FloatArray) -> None:
         """Write R3(k) into ``R``."""
-        R[0, 0] = k[1] - 2.0 * k[0]
-        R[0, 1] = R[1, 0] = k[2]
-        R[1, 1] = k[3]
+        b, p1, p2, p3 = k.tolist()[:4]
+        _sym2(R, p1 - 2.0 * b, p2, p3)
 
     def evaluate(self, k: FloatArray, t: float, R: FloatArray, dR: FloatArray,
                  dRt: FloatArray) -> None:
         """R3 and its constant derivatives."""
         self.value(k, t, R)
-        dR[:] = self._dR
+        np.copyto(dR, self._dR)
 
 
 class EllipseBarrier(BarrierPiece):
@@ -197,15 +187,12 @@ class EllipseBarrier(BarrierPiece):
         self.rate_limit = rate_limit
         self.sampled = sampled
         self.uses_dynamics = not sampled
-        self._P = np.zeros((2, 2))
-        self._K = np.zeros((1, 2))
-        self._a = np.zeros(2)
-        self._f = np.zeros(2)
 
     def value(self, x: FloatArray, k: FloatArray, t: float) -> float:
         """Return h(x, k) = b − ½xᵀPx."""
-        q = k[1] * x[0] * x[0] + 2.0 * k[2] * x[0] * x[1] + k[3] * x[1] * x[1]
-        return float(k[0] - 0.5 * q)
+        x0, x1 = x.tolist()
+        b, p1, p2, p3 = k.tolist()[:4]
+        return b - 0.5 * (p1 * x0 * x0 + 2.0 * p2 * x0 * x1 + p3 * x1 * x1)
 
     def grad_x(self, x: FloatArray, k: FloatArray, t: float) -> FloatArray:
         """Return ∂h/∂x = −Px."""
@@ -221,27 +208,29 @@ class EllipseBarrier(BarrierPiece):
         if not self.sampled or not imposed:
             BarrierPiece.fill_rows(self, ctx, h, imposed, group, A, lo, hi)
             return
-        dt, x = ctx.dt, ctx.x
-        P, a, f = self._P, self._a, self._f
-        b = _unpack(ctx.k, P, self._K)
-        a[0], a[1] = x[0] + dt * x[1], x[1]          # x⁺ = a + f·u exactly (eq. 15, ZOH)
-        f[0], f[1] = 0.5 * dt * dt, dt
+        # on floats (the hot path); the formulas are those of the class doc
+        dt = ctx.dt
+        x0, x1 = ctx.xs
+        b, p1, p2, p3 = ctx.ks[:4]
+        a0, a1 = x0 + dt * x1, x1                     # x⁺ = a + f·u exactly (eq. 15, ZOH)
+        f0, f1 = 0.5 * dt * dt, dt
         ua, kappa = self.u_abs, self.rate_limit
         alpha = group.alpha
         a_h = alpha.gamma * h if type(alpha) is Linear else alpha(h)
-        aPa = float(a @ P @ a)
-        aPf = float(a @ P @ f)
-        fPf = float(f @ P @ f)
+        aPa = p1 * a0 * a0 + 2.0 * p2 * a0 * a1 + p3 * a1 * a1
+        aPf = p1 * a0 * f0 + p2 * (a0 * f1 + a1 * f0) + p3 * a1 * f1
+        fPf = p1 * f0 * f0 + 2.0 * p2 * f0 * f1 + p3 * f1 * f1
+        uu = ua * ua
         row = A[0]
         row[0] = -aPf / dt
         row[1] = 1.0
         # −½(aᵀE_l a + ū² fᵀE_l f) for l = P11, P12, P22
-        row[2] = -0.5 * (a[0] * a[0] + ua * ua * f[0] * f[0])
-        row[3] = -(a[0] * a[1] + ua * ua * f[0] * f[1])
-        row[4] = -0.5 * (a[1] * a[1] + ua * ua * f[1] * f[1])
+        row[2] = -0.5 * (a0 * a0 + uu * f0 * f0)
+        row[3] = -(a0 * a1 + uu * f0 * f1)
+        row[4] = -0.5 * (a1 * a1 + uu * f1 * f1)
         # reserve for −dt·u·aᵀṖf with |u| ≤ ū, |Ṗ_l| ≤ κ: ū κ Σ_l |aᵀE_l f|
-        w1 = abs(a[0] * f[0]) + abs(a[0] * f[1] + a[1] * f[0]) + abs(a[1] * f[1])
-        lo[0] = (h - b - dt * a_h + 0.5 * aPa + 0.5 * ua * ua * fPf) / dt + ua * kappa * w1
+        w1 = abs(a0 * f0) + abs(a0 * f1 + a1 * f0) + abs(a1 * f1)
+        lo[0] = (h - b - dt * a_h + 0.5 * aPa + 0.5 * uu * fPf) / dt + ua * kappa * w1
         hi[0] = INF
 
 
