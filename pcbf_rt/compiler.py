@@ -131,7 +131,8 @@ class CompiledQP(QpData):
         layout: Column layout of z.
         blocks: Row blocks in row order.
         spans: Row range of each block.
-        fill_blocks: The blocks :meth:`fill` calls (all but those another block fuses).
+        fill_blocks: The blocks :meth:`fill` calls (all but constant ones and those another
+            block fuses).
         fused: Names of the blocks filled by a fusing block.
         uses_dynamics: Whether some filled block reads f(x), g(x).
         soft_rows: Rows the infeasibility slack may relax, shape (n_rows,).
@@ -196,7 +197,7 @@ class CompiledQP(QpData):
             block.attach({n: by_name[n] for n in block.fuses})
             fused |= set(block.fuses)
         self.fused = frozenset(fused)
-        return tuple(b for b in self.blocks if b.name not in fused)
+        return tuple(b for b in self.blocks if b.name not in fused and not b.constant)
 
     def set_reference(self, u_ref: FloatArray, values: list[float] | None = None) -> None:
         """Write q = (−2W·u_ref, 0) in place.

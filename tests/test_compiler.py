@@ -25,7 +25,7 @@ def test_layout_of_the_acc_qp() -> None:
         ("inputs", 1), ("barrier", 4), ("rho", 3), ("stopping_cut", 1), ("acc_kernel", 0)]
     # the kernel fills the barrier, ρ and cut rows in one pass; nothing else is fused
     assert qp.fused == {"barrier", "rho", "stopping_cut"}
-    assert [b.name for b in qp.fill_blocks] == ["inputs", "acc_kernel"]
+    assert [b.name for b in qp.fill_blocks] == ["acc_kernel"]  # the input box is constant
     # P = 2·blockdiag(W, μV) with W = 1, μ = 0.1, V = I (the paper's cost, eq. 14)
     assert np.array_equal(qp.P, np.diag([2.0, 0.2, 0.2]))
     assert qp.soft_rows.tolist() == [False] + [True] * 8

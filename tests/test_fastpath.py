@@ -39,7 +39,7 @@ def _pair(name: str, **kwargs) -> tuple[SafetyFilter, SafetyFilter]:
 def test_fused_kernel_replays_the_per_piece_path_bit_for_bit(name: str) -> None:
     fused, plain = _pair(name)
     assert "acc_kernel" in {b.name for b in fused.qp.fill_blocks}
-    assert {b.name for b in plain.qp.fill_blocks} == {"inputs", "barrier", "rho", "stopping_cut"}
+    assert {b.name for b in plain.qp.fill_blocks} == {"barrier", "rho", "stopping_cut"}
     x = np.array([0.0, 0.0])
     for i in range(1500):  # the whole 15 s scenario
         t = i * 0.01

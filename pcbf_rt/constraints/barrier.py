@@ -22,8 +22,16 @@ from typing import Any
 import numpy as np
 
 from pcbf_rt.classk import ClassKFunction, Linear
-from pcbf_rt.constraints._checks import all_finite, call_array, call_scalar
-from pcbf_rt.constraints.base import INF, BoolArray, FloatArray, Layout, RowBlock, StepContext
+from pcbf_rt.constraints._checks import call_array, call_scalar
+from pcbf_rt.constraints.base import (
+    INF,
+    BoolArray,
+    FloatArray,
+    Layout,
+    RowBlock,
+    StepContext,
+    flat_view,
+)
 from pcbf_rt.errors import ModelError, PcbfError, ProblemError
 
 
@@ -188,6 +196,7 @@ class MinBarrier(RowBlock):
         self.n_rows = sum(p.n_rows for p in pieces)
         self.values = np.zeros(len(pieces))
         self.imposed = np.zeros(len(pieces))
+        self._values_f, self._imposed_f = flat_view(self.values), flat_view(self.imposed)
         self.h = INF
         self.uses_dynamics = any(p.uses_dynamics for p in pieces)
         self._offsets = np.cumsum([0, *[p.n_rows for p in pieces]]).tolist()
@@ -203,6 +212,7 @@ class MinBarrier(RowBlock):
             imposed: Shape (n_pieces,).
         """
         self.values, self.imposed = values, imposed
+        self._values_f, self._imposed_f = flat_view(values), flat_view(imposed)
 
     def pattern(self, layout: Layout) -> BoolArray:
         """Every barrier row may touch every column of z."""
@@ -229,19 +239,27 @@ class MinBarrier(RowBlock):
         Returns:
             The composite value h(x, k, t).
         """
+        vals = self._values(x, k, t)
+        out[:] = vals
+        return min(vals)
+
+    def _values(self, x: FloatArray, k: FloatArray, t: float) -> list[float]:
+        """Every piece value as floats, checked finite (errors name the piece)."""
+        vals: list[float] = []
         piece = None
         try:
-            for j, piece in enumerate(self.pieces):
-                out[j] = piece.value(x, k, t)
+            for piece in self.pieces:
+                vals.append(float(piece.value(x, k, t)))
         except PcbfError:
             raise
         except Exception as exc:  # library and user pieces alike are reported by name
             assert piece is not None
             raise ModelError(piece.name, f"value raised {type(exc).__name__}: {exc}") from exc
-        if not all_finite(out):
-            bad = int(np.flatnonzero(~np.isfinite(out))[0])
-            raise ModelError(self.pieces[bad].name, f"value is not finite ({out[bad]})")
-        return min(out.tolist())
+        if not math.isfinite(sum(vals)):
+            for p, v in zip(self.pieces, vals, strict=True):
+                if not math.isfinite(v):
+                    raise ModelError(p.name, f"value is not finite ({v})")
+        return vals
 
     def is_imposed(self, piece: BarrierPiece) -> bool:
         """Whether ``piece`` is imposed this step (valid during and after :meth:`fill`)."""
@@ -249,10 +267,13 @@ class MinBarrier(RowBlock):
 
     def fill(self, ctx: StepContext) -> None:
         """Evaluate pieces, decide which are imposed, and fill their rows."""
-        self.h = hmin = self.evaluate(ctx.x, ctx.k, ctx.t, self.values)
-        vals = self.values.tolist()
+        vals = self._values(ctx.x, ctx.k, ctx.t)
+        self.h = hmin = min(vals)
         flags = [v <= hmin + margin for v, margin in zip(vals, self._margins, strict=True)]
-        self.imposed[:] = flags
+        values, imposed = self._values_f, self._imposed_f
+        for j, (v, on) in enumerate(zip(vals, flags, strict=True)):
+            values[j] = v
+            imposed[j] = 1.0 if on else 0.0
         piece = None
         try:
             for (A, lo, hi), piece, h, on in zip(self._views, self.pieces, vals, flags,
@@ -263,3 +284,4 @@ class MinBarrier(RowBlock):
         except Exception as exc:
             assert piece is not None
             raise ModelError(piece.name, f"row raised {type(exc).__name__}: {exc}") from exc
+

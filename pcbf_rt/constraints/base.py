@@ -117,6 +117,8 @@ class RowBlock(ABC):
     :meth:`attach` and no longer fills them itself. The fused blocks keep their rows, values
     and names; only who computes them changes."""
     uses_dynamics: bool = True
+    constant: bool = False
+    """Rows written once at :meth:`bind` time; the compiler never calls :meth:`fill`."""
     """Whether :meth:`fill` reads ``ctx.fx`` / ``ctx.gx``; f(x) and g(x) are evaluated on a
     step only if some block does."""
 

@@ -98,6 +98,7 @@ class InputRows(RowBlock):
     def __init__(self, polytope: InputPolytope) -> None:
         self.name = "inputs"
         self.uses_dynamics = False
+        self.constant = True
         self.polytope = polytope
         self.n_rows = polytope.A.shape[0]
 

@@ -143,6 +143,7 @@ class ParamRows(RowBlock):
         self.n_rows = sum(c.n_rows for c in constraints)
         self.values = np.zeros(len(constraints))
         self.uses_dynamics = False
+        self.constant = not constraints  # nothing to fill, nothing to guard
         self._offsets = np.cumsum([0, *[c.n_rows for c in constraints]]).tolist()
         self._views: list[tuple[FloatArray, FloatArray, FloatArray]] = []
 

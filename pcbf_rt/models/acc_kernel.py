@@ -122,6 +122,7 @@ class AccKernel(RowBlock):
         self._imposed[0] = self._imposed[2] = 1.0
         self._rho_values = flat_view(rho.values)
         self._dt_row = -1.0  # dt of the constant h2 coefficients written (set on first fill)
+        self._d_next = (math.nan, math.nan)
 
     def fill(self, ctx: StepContext) -> None:
         """Write every fused row, piece value, imposed flag and ρ value for the step."""
@@ -154,7 +155,9 @@ class AccKernel(RowBlock):
         A[2] = v0
         a_h2 = g * h2 if g is not None else self._alpha(h2)
         # ρ1 with the step-average leader speed and the rounding reserve; ρ2, ρ3 linear
-        d_now, d_next = self._leader(t), self._leader(t + dt)
+        t_next = t + dt
+        d_now, d_next = self._leader(t), self._leader(t_next)
+        self._d_next = (t_next, d_next)  # the guard's ρ1(k⁺) is evaluated at t + dt
         rho1 = d_now - (p0 + 0.5 * v0 * v0)
         (c2, w20, w21), (c3, w30, w31) = self._lin
         rho2 = c2 + w20 * p0 + w21 * v0
@@ -205,6 +208,8 @@ class AccKernel(RowBlock):
         """min(ρ1, ρ2, ρ3) at (k, t) (eq. 13); −inf if any is NaN (the guard then halves)."""
         p0, v0 = k.tolist()
         (c2, w20, w21), (c3, w30, w31) = self._lin
-        best = min(self._leader(t) - (p0 + 0.5 * v0 * v0), c2 + w20 * p0 + w21 * v0,
+        t_next, d_next = self._d_next
+        d = d_next if t == t_next else self._leader(t)
+        best = min(d - (p0 + 0.5 * v0 * v0), c2 + w20 * p0 + w21 * v0,
                    c3 + w30 * p0 + w31 * v0)
         return best if best == best else _NINF
