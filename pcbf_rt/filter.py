@@ -15,13 +15,14 @@ from typing import Any
 
 import numpy as np
 
+from pcbf_rt.arguments import check_time, check_vector
 from pcbf_rt.backends.base import Backend, QpStatus, SolverOptions, make_backend
 from pcbf_rt.compiler import CompiledQP
 from pcbf_rt.constraints.barrier import MinBarrier
 from pcbf_rt.constraints.base import FloatArray, Layout, RowBlock, StepContext, flat_view
 from pcbf_rt.constraints.inputs import InputRows
 from pcbf_rt.constraints.param import ParamRows
-from pcbf_rt.errors import InputError, ProblemError
+from pcbf_rt.errors import ProblemError
 from pcbf_rt.fallback import Fallback
 from pcbf_rt.problem import Problem
 from pcbf_rt.record import InfeasiblePolicy, RecordSpec, StepRecord, StepStatus
@@ -209,72 +210,6 @@ class SafetyFilter:
         self.fallback.reset()
 
     # --------------------------------------------------------------- checking
-    def _time(self, t: Any) -> float:
-        """``t`` as a float that is finite and not before the previous call's."""
-        try:
-            tf = float(t)
-        except (TypeError, ValueError):
-            raise InputError("t", f"must be a finite float [s], got {t!r}") from None
-        if not math.isfinite(tf):
-            raise InputError("t", f"must be finite, got {tf}")
-        if tf < self._t_last:
-            raise InputError("t", f"went backwards: {tf} < previous {self._t_last}")
-        return tf
-
-    def _vector(self, value: Any, size: int, argument: str, out: FloatArray) -> list[float]:
-        """Copy ``value`` into ``out`` after checking shape (size,) and finiteness.
-
-        Returns:
-            The values as Python floats.
-
-        Raises:
-            InputError: Naming ``argument``; ``out`` is untouched then.
-        """
-        arr: FloatArray | None
-        if type(value) is np.ndarray and value.dtype is _F64 and value.shape == (size,):
-            arr = value  # the common case: no conversion
-        elif type(value) is float and size == 1:
-            arr = None
-        else:
-            try:
-                arr = np.asarray(value, dtype=np.float64)
-            except (TypeError, ValueError):
-                raise InputError(argument, f"must be a float vector of shape ({size},), got "
-                                           f"{value!r}") from None
-            if arr.shape != (size,):
-                if arr.size == size and arr.ndim <= 1:
-                    arr = arr.reshape(size)
-                else:
-                    raise InputError(argument, f"must have shape ({size},), got {arr.shape}")
-        vals: list[float] = [value] if arr is None else arr.tolist()
-        # a sum of floats is finite iff every term is, unless it overflows (then look closer)
-        if not math.isfinite(sum(vals)) and not all(map(math.isfinite, vals)):
-            raise InputError(argument, f"must be finite, got {vals}")
-        if arr is None:
-            out[0] = value
-        else:
-            np.copyto(out, arr)
-        return vals
-        if type(value) is float and size == 1:
-            vals = [value]
-        else:
-            try:
-                arr = np.asarray(value, dtype=np.float64)
-            except (TypeError, ValueError):
-                raise InputError(argument, f"must be a float vector of shape ({size},), got "
-                                           f"{value!r}") from None
-            if arr.shape != (size,):
-                if arr.size == size and arr.ndim <= 1:
-                    arr = arr.reshape(size)
-                else:
-                    raise InputError(argument, f"must have shape ({size},), got {arr.shape}")
-            vals = arr.tolist()
-        # a sum of floats is finite iff every term is, unless it overflows (then look closer)
-        if not math.isfinite(sum(vals)) and not all(map(math.isfinite, vals)):
-            raise InputError(argument, f"must be finite, got {vals}")
-        out[:] = vals
-        return vals
-
     def record_phases(self, marks: list[int] | None) -> None:
         """Append ``time.perf_counter_ns()`` stamps to ``marks`` during each call (or stop).
 
@@ -313,23 +248,23 @@ class SafetyFilter:
         if type(t) is float and self._t_last <= t < _INF:
             tf = t
         else:
-            tf = self._time(t)
+            tf = check_time(t, self._t_last)
         if type(x) is np.ndarray and x.dtype is _F64 and x.shape == self._x_shape:
             xs = x.tolist()
             if not math.isfinite(sum(xs)):
-                xs = self._vector(x, self.layout.n_x, "x", ctx.x)
+                xs = check_vector(x, self.layout.n_x, "x", ctx.x)
             else:
                 np.copyto(ctx.x, x)
         else:
-            xs = self._vector(x, self.layout.n_x, "x", ctx.x)
+            xs = check_vector(x, self.layout.n_x, "x", ctx.x)
         if type(u_ref) is np.ndarray and u_ref.dtype is _F64 and u_ref.shape == self._u_shape:
             us = u_ref.tolist()
             if not math.isfinite(sum(us)):
-                us = self._vector(u_ref, self.layout.n_u, "u_ref", self._uref)
+                us = check_vector(u_ref, self.layout.n_u, "u_ref", self._uref)
             else:
                 np.copyto(self._uref, u_ref)
         else:
-            us = self._vector(u_ref, self.layout.n_u, "u_ref", self._uref)
+            us = check_vector(u_ref, self.layout.n_u, "u_ref", self._uref)
         ctx.xs = xs
         ctx.ks = self._k.tolist()
         ctx.t = tf
@@ -348,10 +283,11 @@ class SafetyFilter:
 
         backend = self.backend
         t0 = _clock()
-        qp_status = backend.solve()
+        refining = bool(self._refining)
+        qp_status = backend.solve(verify=not refining)
         iterations = backend.iterations
         solves = 1
-        if qp_status is QpStatus.SOLVED and self._refining:
+        if qp_status is QpStatus.SOLVED and refining:
             np.copyto(ctx.z, backend.z)
             for _ in range(self.max_refine_rounds):
                 changed = False
@@ -359,12 +295,14 @@ class SafetyFilter:
                     changed = block.refine(ctx) or changed
                 if not changed:
                     break
-                qp_status = backend.solve()
+                qp_status = backend.solve(verify=False)
                 iterations += backend.iterations
                 solves += 1
                 if qp_status is not QpStatus.SOLVED:
                     break
                 np.copyto(ctx.z, backend.z)
+            if qp_status is QpStatus.SOLVED:  # the answer kept, against every row
+                qp_status = backend.verify()
         error = backend.error
         slack = 0.0
         missed = qp_status is QpStatus.MAX_ITER or qp_status is QpStatus.TIME_LIMIT

@@ -1,7 +1,8 @@
 """Fault injection for tests: a backend wrapper that fails on chosen solves.
 
 This wraps a *real* backend (no solver is mocked): on the chosen solve indices it returns an
-error status, corrupts the solution with NaN, raises inside the solve, or sleeps. It exists
+error status, corrupts the solution with NaN, returns a point violating a row with a success
+status, raises inside the solve, or sleeps. It exists
 only to test the filter's failure semantics and says so.
 """
 
@@ -42,6 +43,8 @@ class FaultyBackend(Backend):
         self.z[:] = self.inner.z
         if fault and self.mode == "nan":
             self.z[0] = np.nan
+        if fault and self.mode == "violate":
+            self.z[0] += 10.0  # breaks |u| ≤ u_max while reporting success
         return status
 
     def reset_warm_start(self) -> None:

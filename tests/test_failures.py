@@ -82,7 +82,7 @@ def _run_with_faults(backend, steps: int = 1500):
     return sc, flt, recs
 
 
-@pytest.mark.parametrize("mode", ["status", "nan", "exception"])
+@pytest.mark.parametrize("mode", ["status", "nan", "exception", "violate"])
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_solver_faults_fall_back_and_never_poison_later_steps(backend: str, mode: str) -> None:
     """FAULT INJECTION: the wrapped real backend fails on FAULT_STEPS."""
@@ -179,3 +179,39 @@ def test_faults_in_user_inputs_and_functions_leave_the_loop_safe(backend: str) -
     for i, _ in faults:
         assert max(hs[i + 1:i + 101]) >= 0.0
     assert min(hs[-100:]) >= 0.0
+
+
+@pytest.mark.parametrize("which", ["first", "last", "all"])
+def test_refinement_defers_verification_to_the_answer_it_keeps(which: str) -> None:
+    """FAULT INJECTION on the LMI example: solves of one refining step return a point
+    breaking |u| ≤ 1 with a success status. Intermediate answers are not verified (only their
+    k̇ feeds the next cut, valid for any direction); the answer kept always is."""
+    from pcbf_rt.models import lmi
+
+    dt, steps = 0.005, 200
+    problem = lmi.make_problem()
+
+    def run(flt: SafetyFilter) -> list:
+        x, recs = np.array(lmi.X0), []
+        for i in range(steps):
+            u = flt(x, [0.5 + np.cos(6.0 * i * dt)], i * dt)
+            recs.append(flt.last)
+            x = np.array([x[0] + dt * x[1] + 0.5 * dt * dt * u[0], x[1] + dt * u[0]])
+        return recs
+
+    clean = run(SafetyFilter(problem, dt=dt))
+    step = next(i for i, r in enumerate(clean) if i > 20 and r.solves >= 3)
+    first, n = sum(r.solves for r in clean[:step]) + 1, clean[step].solves
+    fail_at = {"first": {first}, "last": {first + n - 1}, "all": set(range(first, first + n))}
+    faulty = FaultyBackend("daqp", fail_at[which], "violate")
+    recs = run(SafetyFilter(problem, backend=faulty, dt=dt))
+    for i, (rec, ref) in enumerate(zip(recs, clean, strict=True)):
+        assert abs(rec.u[0]) <= 1.0 + 1e-9  # a violating point is never applied
+        if i == step and which != "first":
+            assert rec.status is StepStatus.RELAXED and "violates" in rec.error
+            assert abs(rec.u[0] - ref.u[0]) <= 1e-5  # the relaxation of a feasible QP
+        elif i <= step:
+            # a bad intermediate answer is refined away: the step ends as if nothing happened
+            assert rec.status is StepStatus.OPTIMAL and np.array_equal(rec.u, ref.u), i
+        else:
+            assert rec.status is StepStatus.OPTIMAL

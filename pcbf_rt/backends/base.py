@@ -22,8 +22,9 @@ from pcbf_rt.constraints._checks import all_finite
 from pcbf_rt.constraints.base import FloatArray
 from pcbf_rt.errors import BackendError, SolverError
 
-_SCALAR_ROWS = 48
-"""Up to this many rows the verification runs on Python floats (measured faster)."""
+_SCALAR_ROWS = 20
+"""Up to this many rows the verification runs on Python floats: measured 1.9 against 2.6 µs
+at 10 rows, even at 20, 4.0 against 2.7 µs at 41 (NumPy's cost is nearly flat)."""
 
 
 class QpStatus(enum.Enum):
@@ -106,8 +107,13 @@ class Backend(ABC):
         except Exception as exc:  # solver packages raise assorted types
             raise SolverError(f"{self.name}: setup failed: {type(exc).__name__}: {exc}") from exc
 
-    def solve(self) -> QpStatus:
+    def solve(self, verify: bool = True) -> QpStatus:
         """Solve the QP with its current buffers; never raises.
+
+        Args:
+            verify: Check the answer against every row (``SolverOptions.verify_tol``). A
+                caller that will change rows and solve again (refinement) may defer the check
+                to :meth:`verify` on the answer it keeps; finiteness is always checked.
 
         Returns:
             The mapped status. On anything but SOLVED the warm start is reset.
@@ -123,16 +129,33 @@ class Backend(ABC):
                 if not math.isfinite(sum(self.z.tolist())) and not all_finite(self.z):
                     self.error = "solver returned a non-finite solution"
                     status = QpStatus.ERROR
-                elif self.options.verify_tol > 0:
+                elif verify and self.options.verify_tol > 0:
                     status = self._verify()
         if status is not QpStatus.SOLVED:
-            if not self.error:
-                self.error = f"{self.name} returned status {status.value}"
-            try:
-                self.reset_warm_start()
-            except Exception as exc:  # pragma: no cover - reported, never raised
-                self.error += f"; reset failed: {exc}"
+            self._failed(status)
         return status
+
+    def verify(self) -> QpStatus:
+        """Check the last answer against the current rows (after ``solve(verify=False)``).
+
+        Returns:
+            SOLVED, or ERROR with ``error`` set and the warm start reset.
+        """
+        if self.options.verify_tol <= 0:
+            return QpStatus.SOLVED
+        status = self._verify()
+        if status is not QpStatus.SOLVED:
+            self._failed(status)
+        return status
+
+    def _failed(self, status: QpStatus) -> None:
+        """Describe a failed solve and drop the warm start (never raises)."""
+        if not self.error:
+            self.error = f"{self.name} returned status {status.value}"
+        try:
+            self.reset_warm_start()
+        except Exception as exc:  # pragma: no cover - reported, never raised
+            self.error += f"; reset failed: {exc}"
 
     def _verify(self) -> QpStatus:
         """Check lo ≤ A z ≤ hi to ``verify_tol``·(1 + |bound|) (fast path: absolute test)."""

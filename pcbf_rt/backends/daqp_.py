@@ -24,6 +24,8 @@ class DaqpBackend(Backend):
     name = "daqp"
 
     def _setup(self, qp: QpData) -> None:
+        self.cold_retries = 0
+        """Solves restarted cold after DAQP returned NaN (see :meth:`_solve`)."""
         self._sense = np.zeros(qp.n_rows, dtype=np.int32)
         self._new_model(qp)
 
@@ -56,6 +58,7 @@ class DaqpBackend(Backend):
             # start cold from the current data (measured on a 2-row QP; tests/test_fastpath.py)
             qp = self.qp
             assert qp is not None
+            self.cold_retries += 1
             self._new_model(qp)
             x, fval, flag, info = self._solve_model()
         self.iterations = int(info["iterations"])
