@@ -307,7 +307,8 @@ def main(argv: Sequence[str] | None = None, out: IO[str] | None = None,
         run: Callable[[argparse.Namespace, IO[str], IO[str]], int] | None = getattr(
             args, "run", None)
         if run is None:
-            raise UsageError(f"choose a command: replay, list or check (see {PROG} --help)")
+            raise UsageError(f"choose a command: replay, list, check or bench (see {PROG} "
+                             f"--help)")
         return run(args, out, err)
     except UsageError as exc:
         print(f"{PROG}: error: {exc}", file=err)
