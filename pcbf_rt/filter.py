@@ -155,6 +155,8 @@ class SafetyFilter:
             self.backend = make_backend(backend, solver_options)
             self.backend_name = backend
         self.backend.setup(self.qp)
+        qp = self.qp  # the buffers as compiled: reset() restores them before a new setup
+        self._qp_initial = (qp.A.copy(), qp.lo.copy(), qp.hi.copy(), qp.q.copy())
         self.fallback = Fallback(self.qp, self.policy, fallback_backend, solver_options)
         self._ctx = ctx = StepContext(self.layout, self.dt)
         self._retract = space.retract
@@ -193,7 +195,10 @@ class SafetyFilter:
         return self._k.copy()
 
     def reset(self, k0: Any = None) -> None:
-        """Restart from parameter ``k0`` (the problem's default if None) with a cold solver.
+        """Restart from parameter ``k0`` (the problem's default if None) as a fresh filter.
+
+        The QP buffers return to their compiled state and the solver is set up again, so a
+        replay after ``reset()`` repeats a fresh filter's bit for bit on every backend.
 
         Args:
             k0: New parameter, shape (n_k,).
@@ -206,7 +211,10 @@ class SafetyFilter:
         self._k_next[:] = k
         self._t_last = -math.inf
         self.last = None
-        self.backend.reset_warm_start()
+        for buf, initial in zip((self.qp.A, self.qp.lo, self.qp.hi, self.qp.q),
+                                self._qp_initial, strict=True):
+            np.copyto(buf, initial)
+        self.backend.reset()
         self.fallback.reset()
 
     # --------------------------------------------------------------- checking

@@ -192,6 +192,16 @@ class Backend(ABC):
     def _solve(self) -> QpStatus:
         """Solver-specific update + solve; write the solution into ``self.z``."""
 
+    def reset(self) -> None:
+        """Return to the state right after :meth:`setup` (``SafetyFilter.reset``).
+
+        Sets the solver up again: besides the warm start, OSQP adapts its step size ρ and PIQP
+        its internal state across solves, so only a new setup replays a fresh filter bit for
+        bit. Not used on failed solves (:meth:`reset_warm_start` is, and is cheaper).
+        """
+        if self.qp is not None:
+            self.setup(self.qp)
+
     def reset_warm_start(self) -> None:
         """Forget the previous solution so the next solve starts cold."""
 

@@ -121,7 +121,6 @@ class AccKernel(RowBlock):
         self._values, self._imposed = flat_view(barrier.values), flat_view(barrier.imposed)
         self._imposed[0] = self._imposed[2] = 1.0
         self._rho_values = flat_view(rho.values)
-        self._dt_row = -1.0  # dt of the constant h2 coefficients written (set on first fill)
         self._d_next = (math.nan, math.nan)
 
     def fill(self, ctx: StepContext) -> None:
@@ -130,9 +129,7 @@ class AccKernel(RowBlock):
         p0, v0 = ctx.ks
         dt, t = ctx.dt, ctx.t
         A, lo, rA = self._A, self._lo, self._rA  # flat: A[3r + c] is row r, column c
-        if dt != self._dt_row:
-            A[9], A[10] = 0.5 * dt, -1.0  # row 3 (h2): (½dt, −1, 0)
-            self._dt_row = dt
+        A[9], A[10] = 0.5 * dt, -1.0  # row 3 (h2): (½dt, −1, 0)
         g, gr = self._g, self._gr
         # pieces (eq. 12) and which are imposed (h1 only within its margin of the minimum)
         h0 = (p0 - p) + 0.5 * (v0 * v0 - v * v)
