@@ -197,8 +197,10 @@ class SafetyFilter:
     def reset(self, k0: Any = None) -> None:
         """Restart from parameter ``k0`` (the problem's default if None) as a fresh filter.
 
-        The QP buffers return to their compiled state and the solver is set up again, so a
-        replay after ``reset()`` repeats a fresh filter's bit for bit on every backend.
+        The QP buffers return to their compiled state and the solver is set up again
+        (``Backend.reset``), so a replay after ``reset()`` repeats a fresh filter's bit for bit
+        on the QP backends (daqp, osqp, proxsuite, piqp; the exact-SDP backend keeps its
+        conic model, updated in place).
 
         Args:
             k0: New parameter, shape (n_k,).

@@ -233,6 +233,13 @@ class SdpBackend(Backend):
         self._cp_z = z
 
     # ------------------------------------------------------------------ solve
+    def reset(self) -> None:
+        """Keep the conic model: it is updated in place by design (interior point, no warm start).
+
+        A reset therefore builds nothing again; only :meth:`reset_warm_start` runs.
+        """
+        self.reset_warm_start()
+
     def _solve(self) -> QpStatus:
         qp = self._cqp
         lo_rows, hi_rows = self._sides(qp)
