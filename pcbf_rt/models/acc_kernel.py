@@ -10,8 +10,8 @@ the same rows and trajectories bit for bit. What the kernel saves is interpretiv
 about 30 method calls, NumPy scalar arithmetic and a dozen small-array operations per step.
 Measured (full benchmark runs, ``benchmarks/results/``): the barrier, ρ and cut rows of the
 eq. (14) QP took ≈ 22 µs of a call through the per-piece path (10.5 + 10.2 + 1.1, mean, at
-commit cf49879, before the rework); the
-whole row phase, finiteness check and q included, is 4.7 µs (p50) with the kernel.
+commit cf49879, before the rework); the whole row phase, finiteness check and q included,
+is 4.7 µs (p50) with the kernel.
 
 The sample-exact guard of ρ (design §5) is fused too: :meth:`AccKernel.guard_margin`
 evaluates ρ1, ρ2, ρ3 (eq. 13) at the candidate parameter on floats.
