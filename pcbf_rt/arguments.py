@@ -79,22 +79,3 @@ def check_vector(value: Any, size: int, argument: str, out: FloatArray) -> list[
     else:
         np.copyto(out, arr)
     return vals
-    if type(value) is float and size == 1:
-        vals = [value]
-    else:
-        try:
-            arr = np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise InputError(argument, f"must be a float vector of shape ({size},), got "
-                                       f"{value!r}") from None
-        if arr.shape != (size,):
-            if arr.size == size and arr.ndim <= 1:
-                arr = arr.reshape(size)
-            else:
-                raise InputError(argument, f"must have shape ({size},), got {arr.shape}")
-        vals = arr.tolist()
-    # a sum of floats is finite iff every term is, unless it overflows (then look closer)
-    if not math.isfinite(sum(vals)) and not all(map(math.isfinite, vals)):
-        raise InputError(argument, f"must be finite, got {vals}")
-    out[:] = vals
-    return vals

@@ -211,9 +211,6 @@ class CompiledQP(QpData):
             np.dot(self._neg2W, u_ref, out=self.q[: self.layout.n_u])
             return
         q = self._q_flat
-        if len(diag) == 1:
-            q[0] = diag[0] * values[0]
-            return
         for i, (w, u) in enumerate(zip(diag, values, strict=True)):
             q[i] = w * u
 

@@ -27,7 +27,6 @@ from pcbf_rt.fallback import Fallback
 from pcbf_rt.problem import Problem
 from pcbf_rt.record import InfeasiblePolicy, RecordSpec, StepRecord, StepStatus
 
-_F64 = np.dtype(np.float64)
 _INF = math.inf
 _clock = time.perf_counter
 _GUARD_HALVINGS = 30
@@ -167,7 +166,6 @@ class SafetyFilter:
         self._dk = np.zeros(space.tangent_dim)
         self._dk_flat = flat_view(self._dk)
         self._uref = np.zeros(problem.n_u)
-        self._x_shape, self._u_shape = (problem.n_x,), (problem.n_u,)
         self._t_last = -math.inf
         self._marks: list[int] | None = None
         self.last: StepRecord | None = None
@@ -253,28 +251,13 @@ class SafetyFilter:
             marks.append(time.perf_counter_ns())
         ctx = self._ctx
         qp = self.qp
-        # fast paths inline (a float t, float64 vectors of the right shape); anything else, or
-        # a non-finite sum, goes through the checking helpers, which raise naming the argument
+        # a float t in order needs no call; the vectors' fast path is check_vector's first branch
         if type(t) is float and self._t_last <= t < _INF:
             tf = t
         else:
             tf = check_time(t, self._t_last)
-        if type(x) is np.ndarray and x.dtype is _F64 and x.shape == self._x_shape:
-            xs = x.tolist()
-            if not math.isfinite(sum(xs)):
-                xs = check_vector(x, self.layout.n_x, "x", ctx.x)
-            else:
-                np.copyto(ctx.x, x)
-        else:
-            xs = check_vector(x, self.layout.n_x, "x", ctx.x)
-        if type(u_ref) is np.ndarray and u_ref.dtype is _F64 and u_ref.shape == self._u_shape:
-            us = u_ref.tolist()
-            if not math.isfinite(sum(us)):
-                us = check_vector(u_ref, self.layout.n_u, "u_ref", self._uref)
-            else:
-                np.copyto(self._uref, u_ref)
-        else:
-            us = check_vector(u_ref, self.layout.n_u, "u_ref", self._uref)
+        xs = check_vector(x, self.layout.n_x, "x", ctx.x)
+        us = check_vector(u_ref, self.layout.n_u, "u_ref", self._uref)
         ctx.xs = xs
         ctx.ks = self._k.tolist()
         ctx.t = tf
@@ -351,16 +334,18 @@ class SafetyFilter:
 
         ``kdot`` (a view of the snapshot) is scaled by the returned s in place.
         """
-        retract = self._retract
-        dt, dk = self.dt, self._dk_flat
-        for i, v in enumerate(kdot.tolist()):
-            dk[i] = v * dt
-        retract(self._k, self._dk, self._k_next)
-        if not self.guard or not self._guarded:
-            return 1.0
-        t_next = t + self.dt
+        retract, dt, dk = self._retract, self.dt, self._dk_flat
+        kd = kdot.tolist()
+        check = self.guard and bool(self._guarded)
+        t_next = t + dt
         scale = 1.0
         for _ in range(_GUARD_HALVINGS):
+            h = scale * dt
+            for i, v in enumerate(kd):
+                dk[i] = v * h
+            retract(self._k, self._dk, self._k_next)
+            if not check:
+                return 1.0
             for block in self._guarded:
                 if block.guard_margin(self._k_next, t_next) < -GUARD_TOL:
                     break
@@ -369,8 +354,6 @@ class SafetyFilter:
                     kdot *= scale
                 return scale
             scale *= 0.5
-            np.multiply(kdot, scale * self.dt, out=self._dk)
-            retract(self._k, self._dk, self._k_next)
         self._k_next[:] = self._k
         kdot *= 0.0
         return 0.0
