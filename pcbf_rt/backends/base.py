@@ -101,7 +101,7 @@ class Backend(ABC):
         self.z = np.zeros(qp.n_z)
         self._Az = np.zeros(qp.n_rows)
         self._gap = np.zeros(qp.n_rows)
-        self._scale = np.zeros(qp.n_rows)
+        self._over = np.zeros(qp.n_rows)
         try:
             self._setup(qp)
         except Exception as exc:  # solver packages raise assorted types
@@ -161,7 +161,7 @@ class Backend(ABC):
         """Check lo ≤ A z ≤ hi to ``verify_tol``·(1 + |bound|) (fast path: absolute test)."""
         qp = self.qp
         assert qp is not None
-        Az, gap, over = self._Az, self._gap, self._scale
+        Az, gap, over = self._Az, self._gap, self._over
         np.dot(qp.A, self.z, out=Az)
         tol = self.options.verify_tol
         if Az.size <= _SCALAR_ROWS:

@@ -19,13 +19,16 @@ _STATUS = {1: QpStatus.SOLVED, 2: QpStatus.SOLVED, -1: QpStatus.INFEASIBLE,
 
 
 class DaqpBackend(Backend):
-    """Warm-started DAQP ``Model`` (setup once, update, solve)."""
+    """Warm-started DAQP ``Model`` (setup once, update, solve).
+
+    Attributes:
+        cold_retries: Solves restarted cold after DAQP returned NaN (see :meth:`_solve`).
+    """
 
     name = "daqp"
 
     def _setup(self, qp: QpData) -> None:
         self.cold_retries = 0
-        """Solves restarted cold after DAQP returned NaN (see :meth:`_solve`)."""
         self._sense = np.zeros(qp.n_rows, dtype=np.int32)
         self._new_model(qp)
 

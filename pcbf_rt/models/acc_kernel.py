@@ -100,7 +100,7 @@ class AccKernel(RowBlock):
         assert isinstance(leader, LeaderConstraint)
         assert isinstance(rho2, LinearParam) and isinstance(rho3, LinearParam)
         self._barrier, self._rho = barrier, rho
-        self._pieces = (stopping, speed)
+        self._stopping = stopping
         self._leader_c = leader
         self._leader = leader.leader.value
         self._u_min, self._u_max = stopping.box.u_min, stopping.box.u_max
@@ -120,7 +120,7 @@ class AccKernel(RowBlock):
         # flat memoryviews of the fused blocks' buffers (cheap item stores)
         self._A, self._lo = flat_view(A), flat_view(barrier.lo)
         self._rA, self._rlo = flat_view(rA), flat_view(rho.lo)
-        self._cut_lo = flat_view(cut.lo)
+        self._cut, self._cut_lo = cut, flat_view(cut.lo)
         self._values, self._imposed = flat_view(barrier.values), flat_view(barrier.imposed)
         self._imposed[0] = self._imposed[2] = 1.0
         self._rho_values = flat_view(rho.values)
@@ -188,7 +188,7 @@ class AccKernel(RowBlock):
         barrier = self._barrier
         assert barrier is not None
         barrier.h = hmin
-        stopping = self._pieces[0]
+        stopping = self._stopping
         stopping.row_u, stopping.row_lo = c, lo_h0
         self._leader_c.row_lo = lo_r1
         if not math.isfinite(rho1 + step_speed + scale):
@@ -200,9 +200,7 @@ class AccKernel(RowBlock):
         assert barrier is not None and rho is not None
         barrier.fill(ctx)
         rho.fill(ctx)
-        stopping = self._pieces[0]
-        self._cut_lo[0] = ((stopping.row_lo + self._leader_c.row_lo) / -stopping.row_u
-                           if stopping.row_lo != _NINF and -stopping.row_u > 0.0 else _NINF)
+        self._cut.fill(ctx)
 
     def guard_margin(self, k: FloatArray, t: float) -> float:
         """min(ρ1, ρ2, ρ3) at (k, t) (eq. 13); −inf if any is NaN (the guard then halves)."""

@@ -107,7 +107,7 @@ class LyapunovLmi(MatrixConstraint):
         """R1 and ∂R1/∂k = −(E_l A_cl + A_clᵀE_l) for P, P B F_l + (P B F_l)ᵀ for K."""
         _, p1, p2, p3, k1, k2 = k.tolist()
         _sym2(R, 2.0 * p2 * k1, -p1 + p2 * k2 + p3 * k1, 2.0 * (p3 * k2 - p2))
-        dR.reshape(-1)[:] = (0.0, 0.0, 0.0, 0.0,
+        dR.flat[:] = (0.0, 0.0, 0.0, 0.0,
                              0.0, -1.0, -1.0, 0.0,
                              2.0 * k1, k2, k2, -2.0,
                              0.0, k1, k1, 2.0 * k2,
@@ -138,14 +138,14 @@ class InputLmi(MatrixConstraint):
         _sym2(R, p1 - 2.0 * b * k1 * k1, p2 - 2.0 * b * k1 * k2, p3 - 2.0 * b * k2 * k2)
         d12 = -2.0 * k1 * k2
         e12, f12 = -2.0 * b * k2, -2.0 * b * k1
-        dR.reshape(-1)[:] = (-2.0 * k1 * k1, d12, d12, -2.0 * k2 * k2,
+        dR.flat[:] = (-2.0 * k1 * k1, d12, d12, -2.0 * k2 * k2,
                              *_EP_FLAT,
                              -4.0 * b * k1, e12, e12, 0.0,
                              0.0, f12, f12, -4.0 * b * k2)
 
 
 def _sym2(M: FloatArray, m11: float, m12: float, m22: float) -> None:
-    M.reshape(-1)[:] = (m11, m12, m12, m22)
+    M[...] = ((m11, m12), (m12, m22))
 
 
 class StateLmi(MatrixConstraint):
