@@ -211,6 +211,8 @@ class SafetyFilter:
         self._k_next[:] = k
         self._t_last = -math.inf
         self.last = None
+        for block in self.qp.blocks:
+            block.reset()
         for buf, initial in zip((self.qp.A, self.qp.lo, self.qp.hi, self.qp.q),
                                 self._qp_initial, strict=True):
             np.copyto(buf, initial)

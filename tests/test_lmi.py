@@ -364,3 +364,46 @@ def test_2x2_float_path_matches_the_numpy_path(seed: int) -> None:
             finite = np.isfinite(y)
             assert np.array_equal(finite, np.isfinite(x))
             assert np.all(np.abs(x[finite] - y[finite]) <= 1e-12 * (1.0 + np.abs(y[finite])))
+
+
+def test_kept_refinement_cuts_are_reevaluated_each_step_never_parked() -> None:
+    """Warm cuts: a refinement slot once used holds, at every later step, the exact cut
+    ζᵀ(Σ_l ∂R/∂k_l k̇_l)ζ ≥ −γ_R ζᵀRζ of its direction at that step's k (checked against an
+    independent NumPy evaluation to 1e-12·(1 + |value|), rounding of O(1–10) sums); unused
+    slots stay at −∞; DAQP never needs a cold restart; and the answer kept satisfies the exact
+    condition (λ_min ≥ −tol) wherever the round budget was not exhausted."""
+    from pcbf_rt.bench.scenarios import all_scenarios
+
+    sc = all_scenarios()["lmi_double_integrator"]
+    flt = SafetyFilter(sc.problem(), dt=sc.dt)
+    block = flt.block("lmi")
+    assert isinstance(block, LmiRows)
+    names = flt.report_names
+    x = np.zeros(2)
+    filled_seen = 0
+    for i, r in enumerate(sc.references()):
+        u = flt(x, r, i * sc.dt)
+        rec = flt.last
+        assert rec is not None and rec.status.value == "optimal"
+        for s in block._states:
+            lam = rec.reports[names.index(f"{s.c.name}.lambda_min_exact")]
+            if rec.reports[names.index(f"{s.c.name}.rounds")] < block.n_refine:
+                assert lam >= -block.tol
+            f = s.filled
+            filled_seen = max(filled_seen, f)
+            assert np.all(s.lo[s.r + f:] == -np.inf)
+            if not f:
+                continue
+            R, dR, dRt = np.zeros((2, 2)), np.zeros((6, 2, 2)), np.zeros((2, 2))
+            s.c.evaluate(rec.k, rec.t, R, dR, dRt)  # the k the step's rows were built at
+            Z = s.Z[:f].reshape(f, 2, 2)
+            coef = np.einsum("jab,lab->jl", Z, dR)
+            rhs = -block.gamma * np.einsum("jab,ab->j", Z, R)
+            got_A, got_lo = s.A[s.r:s.r + f], s.lo[s.r:s.r + f]
+            assert np.all(np.isfinite(got_lo))
+            # a slot refined this step holds the new cut, written from the same formulas
+            assert np.all(np.abs(got_A - coef) <= 1e-12 * (1 + np.abs(coef)))
+            assert np.all(np.abs(got_lo - rhs) <= 1e-12 * (1 + np.abs(rhs)))
+        x = sc.plant(x, float(u[0]))
+    assert filled_seen == block.n_refine  # the replay exercises slot replacement too
+    assert flt.backend.cold_retries == 0

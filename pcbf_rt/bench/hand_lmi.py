@@ -6,8 +6,10 @@ inline in plain Python floats for this one problem. z = (u, ḃ, Ṗ11, Ṗ12, �
 * row 0: u ∈ [−1, 1];
 * row 1: the sampled-data barrier row of h = b − ½xᵀPx (see ``pcbf_rt.models.lmi``);
 * rows 2–13, 14–25, 26–37: R1 = −P(A − BK) − (A − BK)ᵀP, R2 = P − 2b KᵀK, R3 = P − diag(2b, 0),
-  each with its two eigen-cuts ξᵀ(Σ_l ∂R/∂k_l k̇_l)ξ ≥ −γ_R λ(R) and ten refinement rows parked at
-  −∞, filled while λ_min(Ṙ(k̇*) + γ_R R) < −1e-6 (up to ten re-solves);
+  each with its two eigen-cuts ξᵀ(Σ_l ∂R/∂k_l k̇_l)ξ ≥ −γ_R λ(R) and ten refinement slots: a
+  cut is added while λ_min(Ṙ(k̇*) + γ_R R) < −1e-6 (up to ten re-solves) into a free slot, else
+  over the kept cut slackest at the answer; kept cuts are re-evaluated at each step's k (warm
+  cuts, as ``pcbf_rt.constraints.lmi``) and never parked again;
 * rows 38–40: |Ṗ_l| ≤ κ;
 
 with ∂R/∂k written out analytically, 2×2 eigen-decompositions in closed form, the Euler step
@@ -65,6 +67,21 @@ def _cut(i: int, k: list[float], c1: float, c2: float) -> tuple[float, ...]:
     return (-2.0 * s11, s11, s12, s22, 0.0, 0.0)
 
 
+def _derivs(i: int, k: list[float]) -> list[float]:
+    """∂R_i/∂k_l as rows (d11, d12, d12, d22) for l = b, P11, P12, P22, K1, K2, flattened."""
+    b, _, p2, p3, k1, k2 = k
+    if i == 0:
+        return [0.0, 0.0, 0.0, 0.0, 0.0, -1.0, -1.0, 0.0, 2.0 * k1, k2, k2, -2.0,
+                0.0, k1, k1, 2.0 * k2, 2.0 * p2, p3, p3, 0.0, 0.0, p2, p2, 2.0 * p3]
+    if i == 1:
+        d12, e12, f12 = -2.0 * k1 * k2, -2.0 * b * k2, -2.0 * b * k1
+        return [-2.0 * k1 * k1, d12, d12, -2.0 * k2 * k2, 1.0, 0.0, 0.0, 0.0,
+                0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+                -4.0 * b * k1, e12, e12, 0.0, 0.0, f12, f12, -4.0 * b * k2]
+    return [-2.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+
+
 def _rate(i: int, k: list[float], kd: list[float], g: float, R: Sym) -> Sym:
     """M = Ṙ_i(k̇) + γ_R R_i as (m11, m12, m22)."""
     b, _, p2, p3, k1, k2 = k
@@ -108,12 +125,22 @@ class LmiHand:
         self.lo[38:41], self.hi[38:41] = -kappa, kappa
         self.q = np.zeros(7)
         self.used = [0, 0, 0]
+        # kept refinement cuts (warm cuts, as pcbf_rt.constraints.lmi): per LMI the slots'
+        # vec(ζζᵀ), how many are filled, and ∂R/∂k as (6, 4) for re-evaluating them
+        self.Z = np.zeros((3, _N_REFINE, 4))
+        self.filled = [0, 0, 0]
+        self.D = np.zeros((3, 6, 4))
+        self.slack = np.zeros(_N_REFINE)
         self.R: tuple[Sym, Sym, Sym] = _lmis(self.k0)
         self.reset()
 
     def reset(self) -> None:
-        """Back to k0."""
+        """Back to k0 with no kept cuts."""
         self.k = list(self.k0)
+        self.used, self.filled = [0, 0, 0], [0, 0, 0]
+        self.Z[:] = 0.0
+        self.A[2:38] = 0.0
+        self.lo[2:38] = _NINF
 
     def fill(self, x: FloatArray, u_ref: float) -> None:
         """Barrier row, eigen-cuts, parked refinement rows, q."""
@@ -137,11 +164,16 @@ class LmiHand:
             A[start, 1:] = _cut(i, k, -s, c)
             A[start + 1, 1:] = _cut(i, k, c, s)
             lo[start], lo[start + 1] = -g * w0, -g * w1_
-            used = self.used[i]
-            if used:
-                A[start + 2:start + 2 + used] = 0.0
-                lo[start + 2:start + 2 + used] = _NINF
-                self.used[i] = 0
+            self.used[i] = 0
+            f = self.filled[i]
+            if f:  # re-evaluate the kept cuts at this step's k
+                D = self.D[i]
+                D.flat[:] = _derivs(i, k)
+                r11, r12, r22 = R[i]
+                Z = self.Z[i, :f]
+                A[start + 2:start + 2 + f, 1:] = Z @ D.T
+                lo[start + 2:start + 2 + f] = Z @ np.array([-g * r11, -g * r12, -g * r12,
+                                                            -g * r22])
         self.q[0] = -2.0 * u_ref
 
     def add_cuts(self, z: FloatArray) -> bool:
@@ -153,12 +185,21 @@ class LmiHand:
             used = self.used[i]
             if used >= _N_REFINE:
                 continue
-            w0, _, c, s, _ = _eig(*_rate(i, k, kd, g, R[i]))
+            m11, m12, m22 = _rate(i, k, kd, g, R[i])
+            w0, _, c, s, _ = _eig(m11, m12, m22)
             if w0 >= -_TOL:
                 continue
             z1, z2 = -s, c
             r11, r12, r22 = R[i]
-            row = start + 2 + used
+            f = self.filled[i]
+            if f < _N_REFINE:  # a free slot, else the kept cut slackest at the answer
+                slot, self.filled[i] = f, f + 1
+            else:
+                np.matmul(self.Z[i], [m11, m12, m12, m22], out=self.slack)
+                slot = int(np.argmax(self.slack))
+            z12 = z1 * z2
+            self.Z[i, slot] = (z1 * z1, z12, z12, z2 * z2)
+            row = start + 2 + slot
             self.A[row, 1:] = _cut(i, k, z1, z2)
             self.lo[row] = -g * (r11 * z1 * z1 + 2.0 * r12 * z1 * z2 + r22 * z2 * z2)
             self.used[i] = used + 1

@@ -117,10 +117,10 @@ class RowBlock(ABC):
     :meth:`attach` and no longer fills them itself. The fused blocks keep their rows, values
     and names; only who computes them changes."""
     uses_dynamics: bool = True
-    constant: bool = False
-    """Rows written once at :meth:`bind` time; the compiler never calls :meth:`fill`."""
     """Whether :meth:`fill` reads ``ctx.fx`` / ``ctx.gx``; f(x) and g(x) are evaluated on a
     step only if some block does."""
+    constant: bool = False
+    """Rows written once at :meth:`bind` time; the compiler never calls :meth:`fill`."""
 
     A: FloatArray
     lo: FloatArray
@@ -165,6 +165,12 @@ class RowBlock(ABC):
 
         Raises:
             ModelError: If a user function fails, naming this constraint.
+        """
+
+    def reset(self) -> None:
+        """Forget state carried across steps (``SafetyFilter.reset``).
+
+        The filter restores the rows themselves.
         """
 
     def refine(self, ctx: StepContext) -> bool:

@@ -68,6 +68,8 @@ class _State:
         self.dR = np.zeros((n_kd, r, r))
         self.dR_flat = self.dR.reshape(n_kd, r * r)
         self.dRt = np.zeros((r, r))
+        self.R_flat = self.R.reshape(r * r)
+        self.dRt_flat = self.dRt.reshape(r * r)
         self.M = np.zeros((r, r))
         self.M_flat = self.M.reshape(r * r)
         self.W3 = np.zeros((r, r, r))
@@ -81,9 +83,18 @@ class _State:
         self.VM = np.zeros((r, r))
         self.guard_R = np.zeros((r, r))
         self.used = 0
+        """Refinement cuts added in the current step (the report's ``rounds``)."""
+        self.filled = 0
+        """Refinement rows holding a cut (kept across steps, re-evaluated by fill)."""
         self.n_refine = n_refine
+        self.Z = np.zeros((n_refine, r * r))
+        """Row j: vec(ζ_j ζ_jᵀ) of the cut direction in refinement slot j."""
+        self.neg_rhs = np.zeros(r * r)
+        self.slack = np.zeros(n_refine)
         self.A = np.zeros((0, 0))
         self.lo = np.zeros(0)
+        self.warm: list[tuple[FloatArray, FloatArray, FloatArray]] = []
+        """Per filled count f: views (Z[:f], slot rows of A, slot lower bounds)."""
         self.row0 = 0
         self.cols: tuple[int, ...] = ()
         self.small: Small2 | None = None
@@ -191,11 +202,20 @@ class LmiRows(RowBlock):
             stop = row + s.r + self.n_refine
             s.A = A[row:stop, self._m:]
             s.lo = lo[row:stop]
+            s.warm = [(s.Z[:f], s.A[s.r:s.r + f], s.lo[s.r:s.r + f])
+                      for f in range(s.n_refine + 1)]
             row = stop
+
+    def reset(self) -> None:
+        """Drop the kept refinement cuts (their rows return to −∞ with the filter's reset)."""
+        for s in self._states:
+            s.used = s.filled = 0
+            s.Z[:] = 0.0
+            s.lam_at = (None, 0.0)
 
     # -------------------------------------------------------------------- step
     def fill(self, ctx: StepContext) -> None:
-        """Evaluate each R, diagonalise it, write its r eigen-cuts and park refinement rows."""
+        """Evaluate each R, diagonalise it, write its r eigen-cuts and re-evaluate kept cuts."""
         k, t, g = ctx.k, ctx.t, self.gamma
         self._ctx = ctx
         for s in self._states:
@@ -222,9 +242,7 @@ class LmiRows(RowBlock):
             np.multiply(w, -g, out=lo[:r])
             if c.time_varying:
                 lo[:r] -= s.dRt.reshape(-1) @ s.W
-            s.A[r:] = 0.0
-            lo[r:] = -INF
-            s.used = 0
+            self._refill(s)
 
     def _write_row(self, s: _State, row: int, coefs: list[float], lo: float) -> None:
         """Row ``row`` of the block: ``coefs`` on the LMI's k̇ columns, lower bound ``lo``."""
@@ -249,12 +267,43 @@ class LmiRows(RowBlock):
         row = s.row0
         self._write_row(s, row, cut0, lo0)
         self._write_row(s, row + 1, cut1, lo1)
-        row += 2
-        lof = self._lof  # park last step's refinement rows (−∞: their coefficients are moot)
-        for i in range(row, row + s.used):
-            lof[i] = -INF
+        self._refill(s)
+
+    def _refill(self, s: _State) -> None:
+        """Re-evaluate the kept refinement cuts at this step's R, ∂R/∂k and ∂R/∂t (warm cuts).
+
+        Every direction ζ gives a cut ζᵀ(Ṙ(k̇) + γ_R R)ζ ≥ 0 that the exact condition (eq. 25)
+        implies, so keeping earlier steps' directions tightens the relaxation without changing
+        the exact answer; the directions that bound the last step's answer usually bound this
+        one's, which saves most re-solves. A slot once used is never parked at −∞ again
+        (DAQP 0.11 returns NaN when a bound of a row in its working set becomes infinite).
+        """
         s.used = 0
         s.lam_at = (None, 0.0)
+        f = s.filled
+        if not f:
+            return
+        Z, A_slots, lo_slots = s.warm[f]
+        np.matmul(Z, s.dR_flat.T, out=A_slots)
+        rhs = s.neg_rhs
+        np.multiply(s.R_flat, -self.gamma, out=rhs)
+        if s.c.time_varying:
+            rhs -= s.dRt_flat
+        np.matmul(Z, rhs, out=lo_slots)
+
+    def _slot(self, s: _State, M_flat: FloatArray | list[float]) -> int:
+        """Refinement slot for a new cut: a free one, else the kept cut slackest at M.
+
+        ``M_flat`` is vec(Ṙ(k̇*) + γ_R R) at the current answer; the slack of slot j is
+        Z_j·vec(M) = ζ_jᵀ M ζ_j. Cuts added this step bind the answer (slack ≈ 0), so they
+        are not the ones replaced.
+        """
+        f = s.filled
+        if f < s.n_refine:
+            s.filled = f + 1
+            return f
+        np.matmul(s.Z, M_flat, out=s.slack)
+        return int(np.argmax(s.slack))
 
     def _exact(self, s: _State, kdot: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Eigen-decomposition of M = Ṙ(k̇) + γ_R R (eq. 25) at ``kdot``."""
@@ -276,7 +325,8 @@ class LmiRows(RowBlock):
             sm = s.small
             if sm is not None:
                 tv = s.c.time_varying
-                lam, _, cs, sn = eig2(sm.rate(kd, self.gamma, tv))
+                M = sm.rate(kd, self.gamma, tv)
+                lam, _, cs, sn = eig2(M)
                 s.lam_at = (kd, lam)
                 if lam >= -self.tol:
                     continue
@@ -284,7 +334,11 @@ class LmiRows(RowBlock):
                 rhs = -self.gamma * quad(sm.R, x, y)
                 if tv:
                     rhs -= quad(sm.dRt, x, y)
-                self._write_row(s, s.row0 + s.r + s.used, sm.cut(x, y), rhs)
+                m11, m12, m22 = M
+                slot = self._slot(s, [m11, m12, m12, m22])
+                xy = x * y
+                s.Z[slot] = (x * x, xy, xy, y * y)
+                self._write_row(s, s.row0 + s.r + slot, sm.cut(x, y), rhs)
                 s.used += 1
                 changed = True
                 continue
@@ -298,7 +352,8 @@ class LmiRows(RowBlock):
             rhs = -self.gamma * float(zeta @ s.R @ zeta)
             if s.c.time_varying:
                 rhs -= float(zeta @ s.dRt @ zeta)
-            row = r + s.used
+            row = r + self._slot(s, s.M_flat)
+            s.Z[row - r] = np.outer(zeta, zeta).reshape(-1)
             s.A[row] = s.coef
             s.lo[row] = rhs
             s.used += 1
