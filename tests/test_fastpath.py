@@ -217,8 +217,10 @@ def test_phase_stamps_cover_every_call() -> None:
     assert (np.diff(stamps, axis=1) >= 0).all() and (np.diff(stamps[:, 0]) > 0).all()
 
 
-def test_daqp_reads_upper_bounds_in_place_and_survives_bounds_turning_infinite() -> None:
-    """The DAQP backend passes only the lower bounds to ``update``; it must still see hi.
+@pytest.mark.parametrize("direct", [True, False], ids=["c-api", "model"])
+def test_daqp_reads_upper_bounds_in_place_and_survives_bounds_turning_infinite(
+        direct: bool) -> None:
+    """The DAQP backend refreshes both bound vectors in place; it must still see hi.
 
     The last step makes a bound of the warm working set +inf, on which DAQP 0.11 returns NaN
     with a success flag; the backend must retry cold rather than report a failure.
@@ -229,11 +231,13 @@ def test_daqp_reads_upper_bounds_in_place_and_survives_bounds_turning_infinite()
     qp = QpData(np.diag([2.0, 2.0]), np.ones((2, 2), dtype=bool))
     qp.A[:] = np.eye(2)
     qp.q[:] = [-4.0, -4.0]  # unconstrained optimum (2, 2)
-    be = DaqpBackend()
+    be = DaqpBackend(direct=direct)
     be.setup(qp)
+    assert be.direct is direct
     assert be.solve().value == "solved" and np.allclose(be.z, [2.0, 2.0])
     qp.hi[:] = [1.0, 0.5]
     assert be.solve().value == "solved" and np.allclose(be.z, [1.0, 0.5], atol=1e-12)
     qp.lo[:] = [1.5, -math.inf]
     qp.hi[:] = [math.inf, 0.25]
     assert be.solve().value == "solved" and np.allclose(be.z, [2.0, 0.25], atol=1e-12)
+    assert be.cold_retries == 1

@@ -1,4 +1,4 @@
-"""DAQP backend: dual active-set solver through its reusable ``daqp.Model`` (the default).
+"""DAQP backend: the dual active-set solver, warm-started (the default backend).
 
 All rows are passed as general constraints (no simple bounds), so the row layout is the
 compiler's. DAQP keeps its working set between solves, which is its warm start.
@@ -9,8 +9,13 @@ from __future__ import annotations
 import daqp
 import numpy as np
 
-from pcbf_rt.backends.base import Backend, QpStatus
+from pcbf_rt.backends import daqp_c
+from pcbf_rt.backends.base import Backend, QpStatus, SolverOptions
 from pcbf_rt.compiler import QpData
+
+_PRIMAL_TOL = 1e-8
+"""1e-9 made DAQP cycle (exit −2) on the nearly parallel LMI refinement cuts; 1e-8 solved the
+same QPs (measured, docs/lmi.md)."""
 
 # DAQP exit flags (daqp/include/constants.h).
 _STATUS = {1: QpStatus.SOLVED, 2: QpStatus.SOLVED, -1: QpStatus.INFEASIBLE,
@@ -19,13 +24,30 @@ _STATUS = {1: QpStatus.SOLVED, 2: QpStatus.SOLVED, -1: QpStatus.INFEASIBLE,
 
 
 class DaqpBackend(Backend):
-    """Warm-started DAQP ``Model`` (setup once, update, solve).
+    """Warm-started DAQP (setup once, update, solve).
+
+    DAQP's C functions are called directly (:mod:`pcbf_rt.backends.daqp_c`) when its layout
+    validates for the installed version, else through ``daqp.Model``; both run the same C
+    code on the same buffers (tests/test_daqp_direct.py compares them bit for bit).
 
     Attributes:
         cold_retries: Solves restarted cold after DAQP returned NaN (see :meth:`_solve`).
+        direct: Whether the C path is in use.
     """
 
     name = "daqp"
+
+    def __init__(self, options: SolverOptions | None = None, *, direct: bool = True) -> None:
+        """Create an un-setup backend.
+
+        Args:
+            options: Shared solver options.
+            direct: Use DAQP's C API where available (False forces ``daqp.Model``).
+        """
+        super().__init__(options)
+        self.want_direct = direct
+        self.direct = False
+        self._work: daqp_c.DaqpWorkspace | None = None
 
     def _setup(self, qp: QpData) -> None:
         self.cold_retries = 0
@@ -33,15 +55,27 @@ class DaqpBackend(Backend):
         self._new_model(qp)
 
     def _new_model(self, qp: QpData) -> None:
+        if self.want_direct and daqp_c.available():
+            old = getattr(self, "_work", None)
+            if old is not None:
+                old.close()
+            try:
+                self._work = daqp_c.DaqpWorkspace(
+                    qp.P, qp.q, qp.A, qp.hi, qp.lo, self.z, iter_limit=self.options.max_iter,
+                    primal_tol=_PRIMAL_TOL, time_limit=self.options.time_limit)
+            except RuntimeError:
+                self._work = None
+            else:
+                self.direct = True
+                return
+        self.direct = False
         model = daqp.Model()
         flag, _ = model.setup(qp.P, qp.q, qp.A, qp.hi, qp.lo, self._sense)
         if flag < 0:
             raise RuntimeError(f"daqp setup returned exit flag {flag}")
         settings = model.settings
         settings["iter_limit"] = self.options.max_iter
-        # 1e-9 made DAQP cycle (exit −2) on the nearly parallel LMI refinement cuts; 1e-8
-        # solved the same QPs (measured, docs/lmi.md)
-        settings["primal_tol"] = 1e-8
+        settings["primal_tol"] = _PRIMAL_TOL
         if self.options.time_limit > 0:
             settings["time_limit"] = self.options.time_limit
         model.settings = settings
@@ -50,25 +84,53 @@ class DaqpBackend(Backend):
         self._update_args = (None, qp.q, qp.A, None, qp.lo)
 
     def _solve(self) -> QpStatus:
+        if self.direct:
+            work = self._work
+            assert work is not None
+            flag = work.solve()
+            if work.fval != work.fval:
+                flag = self._cold_retry()
+            else:
+                self.iterations = work.iterations
+        else:
+            flag = self._solve_model_path()
+        return _STATUS.get(flag, QpStatus.ERROR)
+
+    def _solve_model_path(self) -> int:
         # The model keeps pointers to qp's own buffers (setup copies nothing that is already
         # contiguous float64), so one bounds argument refreshes both sides (update mask bit
         # 8); positional arguments skip keyword parsing (0.3 µs of 1.3 measured).
         self._update(*self._update_args)
         x, fval, flag, info = self._solve_model()
         if fval != fval:
-            # DAQP 0.11 returns NaN with exit flag 1 when a bound of a row in its working set
-            # has become ±inf since the last solve (e.g. a min-barrier piece switched off):
-            # start cold from the current data (measured on a 2-row QP; tests/test_fastpath.py)
-            qp = self.qp
-            assert qp is not None
-            self.cold_retries += 1
-            self._new_model(qp)
-            x, fval, flag, info = self._solve_model()
+            return self._cold_retry()
         self.iterations = int(info["iterations"])
-        status = _STATUS.get(int(flag), QpStatus.ERROR)
-        if status is QpStatus.SOLVED:
+        if int(flag) > 0:
             self.z[:] = x
-        return status
+        return int(flag)
+
+    def _cold_retry(self) -> int:
+        """Set DAQP up again from the current data and solve once more.
+
+        DAQP 0.11 returns NaN with exit flag 1 when a bound of a row in its working set has
+        become ±inf since the last solve (e.g. a min-barrier piece switched off): start cold
+        (measured on a 2-row QP; tests/test_fastpath.py).
+        """
+        qp = self.qp
+        assert qp is not None
+        self.cold_retries += 1
+        self._new_model(qp)
+        if self.direct:
+            work = self._work
+            assert work is not None
+            flag = work.solve()
+            self.iterations = work.iterations
+            return flag if work.fval == work.fval else -2
+        x, fval, flag, info = self._solve_model()
+        self.iterations = int(info["iterations"])
+        if int(flag) > 0:
+            self.z[:] = x
+        return int(flag) if fval == fval else -2
 
     def reset_warm_start(self) -> None:
         """Rebuild the model so no working set carries over."""
