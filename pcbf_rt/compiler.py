@@ -181,6 +181,7 @@ class CompiledQP(QpData):
         self._q_flat = flat_view(self.q)
         self.fill_blocks = self._attach_fused()
         self.uses_dynamics = any(b.uses_dynamics for b in self.fill_blocks)
+        self._check_finite = not all(b.writes_finite for b in self.fill_blocks)
 
     def _attach_fused(self) -> tuple[RowBlock, ...]:
         """Hand each fusing block its fused blocks; return the blocks :meth:`fill` calls."""
@@ -230,7 +231,7 @@ class CompiledQP(QpData):
                 raise ModelError(block.name, f"{type(exc).__name__}: {exc}") from exc
         # one BLAS call for A; the bounds' sums are NaN iff some bound is NaN or a lower bound
         # is +inf / an upper bound −inf (−inf + inf), the cases _name_bad_rows names
-        if (not math.isfinite(float(np.vdot(self.A, self.A)))
+        if self._check_finite and (not math.isfinite(float(np.vdot(self.A, self.A)))
                 or math.isnan(sum(self.lo.tolist())) or math.isnan(sum(self.hi.tolist()))):
             self._name_bad_rows()
 

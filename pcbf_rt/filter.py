@@ -28,6 +28,8 @@ from pcbf_rt.problem import Problem
 from pcbf_rt.record import InfeasiblePolicy, RecordSpec, StepRecord, StepStatus
 
 _INF = math.inf
+_F64 = np.dtype(np.float64)
+_ndarray = np.ndarray
 _clock = time.perf_counter
 _GUARD_HALVINGS = 30
 GUARD_TOL = 1e-12
@@ -166,6 +168,9 @@ class SafetyFilter:
         self._dk = np.zeros(space.tangent_dim)
         self._dk_flat = flat_view(self._dk)
         self._uref = np.zeros(problem.n_u)
+        self._uref_flat = flat_view(self._uref)
+        self._x_flat = flat_view(ctx.x)
+        self._x_shape, self._u_shape = (problem.n_x,), (problem.n_u,)
         self._t_last = -math.inf
         self._marks: list[int] | None = None
         self.last: StepRecord | None = None
@@ -253,13 +258,31 @@ class SafetyFilter:
             marks.append(time.perf_counter_ns())
         ctx = self._ctx
         qp = self.qp
-        # a float t in order needs no call; the vectors' fast path is check_vector's first branch
+        # a float t in order needs no call
         if type(t) is float and self._t_last <= t < _INF:
             tf = t
         else:
             tf = check_time(t, self._t_last)
-        xs = check_vector(x, self.layout.n_x, "x", ctx.x)
-        us = check_vector(u_ref, self.layout.n_u, "u_ref", self._uref)
+        # float64 vectors of the right shape with a finite sum: copied item by item (faster
+        # than np.copyto at these sizes); anything else goes through check_vector
+        if type(x) is _ndarray and x.dtype is _F64 and x.shape == self._x_shape:
+            xs = x.tolist()
+            if not math.isfinite(sum(xs)):
+                xs = check_vector(x, self.layout.n_x, "x", ctx.x)
+            xf = self._x_flat
+            for i, v in enumerate(xs):
+                xf[i] = v
+        else:
+            xs = check_vector(x, self.layout.n_x, "x", ctx.x)
+        if type(u_ref) is _ndarray and u_ref.dtype is _F64 and u_ref.shape == self._u_shape:
+            us = u_ref.tolist()
+            if not math.isfinite(sum(us)):
+                us = check_vector(u_ref, self.layout.n_u, "u_ref", self._uref)
+            uf = self._uref_flat
+            for i, v in enumerate(us):
+                uf[i] = v
+        else:
+            us = check_vector(u_ref, self.layout.n_u, "u_ref", self._uref)
         ctx.xs = xs
         ctx.ks = self._k.tolist()
         ctx.t = tf

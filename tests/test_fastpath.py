@@ -241,3 +241,46 @@ def test_daqp_reads_upper_bounds_in_place_and_survives_bounds_turning_infinite(
     qp.hi[:] = [math.inf, 0.25]
     assert be.solve().value == "solved" and np.allclose(be.z, [2.0, 0.25], atol=1e-12)
     assert be.cold_retries == 1
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_fused_acc_rows_skip_the_compiler_check_but_still_name_a_bad_signal(bad: float) -> None:
+    """The fused kernel promises finite rows (``writes_finite``), so the compiler skips its
+    finiteness check; a leader signal turning non-finite at t = 0.5 (read as d(t + dt) on the
+    step before and d(t) on that step) must still raise ModelError naming the ρ block, with k
+    and the warm start untouched: the run then continues bit for bit like a filter that was
+    never called on those two steps. A non-linear class-K gain keeps the compiler's check."""
+    from pcbf_rt.errors import ModelError
+
+    sc = acc.SCENARIOS["stopped_leader"]
+
+    def build(flaky: bool) -> SafetyFilter:
+        problem = acc.make_problem(sc.leader)
+        leader = problem.rho[0]
+        good = leader.leader.value
+
+        class Flaky(type(leader.leader)):  # type: ignore[misc]
+            def value(self, t: float) -> float:
+                return bad if flaky and abs(t - 0.5) < 1e-9 else good(t)
+
+        leader.leader = Flaky(20.0)
+        return SafetyFilter(problem, dt=0.01)
+
+    flt, ref = build(True), build(False)
+    assert not flt.qp._check_finite
+    x = np.array(sc.x0)
+    for i in range(120):
+        t = i * 0.01
+        if i in (49, 50):
+            k_before = flt.k
+            with pytest.raises(ModelError, match="rho"):  # the block or ρ1 itself
+                flt(x, [1.0], t)
+            assert np.array_equal(flt.k, k_before)
+            continue
+        u = flt(x, [1.0], t)
+        assert np.array_equal(u, ref(x, [1.0], t))
+        x = x + 0.01 * np.array([x[1], float(u[0])])
+
+    problem = acc.make_problem(sc.leader)
+    problem._alpha = lambda h: h + h**3  # a user's non-linear α (no public setter)
+    assert SafetyFilter(problem, dt=0.01).qp._check_finite

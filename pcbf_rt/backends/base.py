@@ -126,7 +126,7 @@ class Backend(ABC):
         else:
             self.error = ""
             if status is QpStatus.SOLVED:
-                if not math.isfinite(sum(self.z.tolist())) and not all_finite(self.z):
+                if not self._answer_finite():
                     self.error = "solver returned a non-finite solution"
                     status = QpStatus.ERROR
                 elif verify and self.options.verify_tol > 0:
@@ -157,20 +157,37 @@ class Backend(ABC):
         except Exception as exc:  # pragma: no cover - reported, never raised
             self.error += f"; reset failed: {exc}"
 
-    def _verify(self) -> QpStatus:
-        """Check lo ≤ A z ≤ hi to ``verify_tol``·(1 + |bound|) (fast path: absolute test)."""
+    def _answer_finite(self) -> bool:
+        """Whether every entry of ``z`` is finite (a backend may know it more cheaply)."""
+        return math.isfinite(sum(self.z.tolist())) or all_finite(self.z)
+
+    def _rows_hold(self, tol: float) -> bool:
+        """Fast absolute test lo − tol ≤ A z ≤ hi + tol (False for NaN); z is finite here."""
         qp = self.qp
         assert qp is not None
-        Az, gap, over = self._Az, self._gap, self._over
+        Az = self._Az
         np.dot(qp.A, self.z, out=Az)
-        tol = self.options.verify_tol
         if Az.size <= _SCALAR_ROWS:
             # a few rows: Python floats beat four NumPy calls (NaN fails the chained test)
             for a, lo, hi in zip(Az.tolist(), qp.lo.tolist(), qp.hi.tolist(), strict=True):
                 if not lo - tol <= a <= hi + tol:
-                    break
-            else:
-                return QpStatus.SOLVED
+                    return False
+            return True
+        gap, over = self._gap, self._over
+        np.subtract(qp.lo, Az, out=gap)
+        np.subtract(Az, qp.hi, out=over)
+        np.maximum(gap, over, out=gap)
+        return bool(gap.max() <= tol)
+
+    def _verify(self) -> QpStatus:
+        """Check lo ≤ A z ≤ hi to ``verify_tol``·(1 + |bound|) (fast path: absolute test)."""
+        qp = self.qp
+        assert qp is not None
+        tol = self.options.verify_tol
+        if self._rows_hold(tol):
+            return QpStatus.SOLVED
+        Az, gap, over = self._Az, self._gap, self._over
+        np.dot(qp.A, self.z, out=Az)
         np.subtract(qp.lo, Az, out=gap)
         np.subtract(Az, qp.hi, out=over)
         np.maximum(gap, over, out=gap)

@@ -96,6 +96,14 @@ class DaqpBackend(Backend):
             flag = self._solve_model_path()
         return _STATUS.get(flag, QpStatus.ERROR)
 
+    def _rows_hold(self, tol: float) -> bool:
+        # DAQP's own loop over the rows (0.4 µs; the base class's is 1.7 on 9 rows)
+        if self.direct:
+            work = self._work
+            assert work is not None
+            return work.rows_hold(tol)
+        return super()._rows_hold(tol)
+
     def _solve_model_path(self) -> int:
         # The model keeps pointers to qp's own buffers (setup copies nothing that is already
         # contiguous float64), so one bounds argument refreshes both sides (update mask bit

@@ -101,6 +101,7 @@ def load() -> tuple[Any, Any] | None:
         lib, hot = C.CDLL(daqp.__file__), C.CDLL(daqp.__file__)
         hot.daqp_update_ldp.restype = C.c_int
         hot.daqp_solve.restype = None
+        hot.daqp_first_violating.restype = C.c_int
         for name, res, args in (
                 ("allocate_daqp_settings", None, [C.POINTER(Workspace)]),
                 ("setup_daqp_main", C.c_int, [C.POINTER(Problem), C.POINTER(Workspace), _dp,
@@ -198,6 +199,10 @@ class DaqpWorkspace:
         self._solve_args = (C.byref(self._res), C.byref(work))
         self._update_fn = hot.daqp_update_ldp
         self._solve_fn = hot.daqp_solve
+        self._check_fn = hot.daqp_first_violating
+        self._check_args = (_ptr(z), _ptr(A), _ptr(bupper), _ptr(blower), n, m, 0,
+                            C.c_double(0.0))
+        self.m = m
         self.iterations = 0
         self.fval = 0.0
 
@@ -215,6 +220,18 @@ class DaqpWorkspace:
         self.iterations = res.iter
         self.fval = res.fval
         return int(res.exitflag)
+
+    def rows_hold(self, tol: float) -> bool:
+        """Whether blower − tol ≤ A z ≤ bupper + tol for every row (DAQP's own C loop).
+
+        NaN in z passes this test (its comparisons are false): check finiteness first.
+
+        Args:
+            tol: Absolute tolerance.
+        """
+        args = self._check_args
+        args[-1].value = tol
+        return int(self._check_fn(*args)) == self.m
 
     def close(self) -> None:
         """Free DAQP's allocations (idempotent)."""

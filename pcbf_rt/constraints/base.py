@@ -121,6 +121,10 @@ class RowBlock(ABC):
     step only if some block does."""
     constant: bool = False
     """Rows written once at :meth:`bind` time; the compiler never calls :meth:`fill`."""
+    writes_finite: bool = False
+    """:meth:`fill` writes only finite coefficients and bounds that are not NaN (or raises
+    :class:`~pcbf_rt.errors.ModelError` itself). When every filled block promises this, the
+    compiler skips its own finiteness check of A and the bounds (≈ 1.5 µs per call)."""
 
     A: FloatArray
     lo: FloatArray

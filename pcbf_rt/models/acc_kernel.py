@@ -35,7 +35,7 @@ from pcbf_rt.constraints.base import (
     flat_view,
 )
 from pcbf_rt.constraints.param import ParamRows
-from pcbf_rt.errors import ProblemError
+from pcbf_rt.errors import ModelError, ProblemError
 
 _NINF = -INF
 
@@ -107,6 +107,10 @@ class AccKernel(RowBlock):
         self._h1_margin = speed.activity_margin
         self._alpha, self._g = barrier.alpha, _gain(barrier.alpha)
         self._alpha_r, self._gr = rho.alpha, _gain(rho.alpha)
+        # with linear gains every number written is a finite expression of the checked x and
+        # of p0, v0, d(t), d(t + dt), whose finiteness fill tests (else the fused blocks fill
+        # themselves and raise); a user class-K function might return anything
+        self.writes_finite = self._g is not None and self._gr is not None
         self._lin = tuple((c.const, float(c.w[0]), float(c.w[1]))
                           for c in (rho2, rho3))
         self._margins = tuple(c.sampled_margin for c in (rho2, rho3))
@@ -198,9 +202,18 @@ class AccKernel(RowBlock):
         """Let the fused blocks fill themselves (non-finite numbers: their checks name them)."""
         barrier, rho = self._barrier, self._rho
         assert barrier is not None and rho is not None
-        barrier.fill(ctx)
-        rho.fill(ctx)
-        self._cut.fill(ctx)
+        blocks = (barrier, rho, self._cut)
+        for block in blocks:
+            block.fill(ctx)
+        for block in blocks:  # the compiler relies on writes_finite: check what they wrote
+            lo, hi = block.lo, block.hi
+            bad = ~np.isfinite(block.A).all(axis=1) | np.isnan(lo) | np.isnan(hi)
+            bad |= (lo == INF) | (hi == _NINF)
+            if bad.any():
+                row = int(np.flatnonzero(bad)[0])
+                raise ModelError(block.name, f"row {row} is not finite (coefficients "
+                                             f"{block.A[row].tolist()}, bounds "
+                                             f"[{block.lo[row]}, {block.hi[row]}])")
 
     def guard_margin(self, k: FloatArray, t: float) -> float:
         """min(ρ1, ρ2, ρ3) at (k, t) (eq. 13); −inf if any is NaN (the guard then halves)."""
