@@ -77,9 +77,11 @@ def test_cli_tiny_run_writes_json_and_markdown(tmp_path: Path) -> None:
 
 
 def test_script_tiny_run_writes_results_folder_with_scaling(tmp_path: Path) -> None:
+    """The plain script; a repeated --method adds to the list (as --method a b does)."""
     out = tmp_path / "results"
     run = _run([sys.executable, str(ROOT / "benchmarks" / "bench.py"), "--quick", "--scenario",
-                "acc_stopped_leader", "--method", "pcbf_rt:daqp", "floor:daqp", "--scaling",
+                "acc_stopped_leader", "--method", "pcbf_rt:daqp", "--method", "floor:daqp",
+                "--scaling",
                 "--out", str(out)], tmp_path)
     files = sorted(p.name for p in out.iterdir())
     assert len(files) == 4, files

@@ -51,9 +51,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from pcbf_rt.bench.methods import all_names
     from pcbf_rt.bench.scenarios import SCENARIO_NAMES
 
-    p.add_argument("--scenario", nargs="+", metavar="NAME",
+    p.add_argument("--scenario", nargs="+", action="extend", metavar="NAME",
                    help=f"scenarios to replay (default: all): {', '.join(SCENARIO_NAMES)}")
-    p.add_argument("--method", nargs="+", metavar="NAME",
+    p.add_argument("--method", nargs="+", action="extend", metavar="NAME",
                    help=f"methods to time (default: all of each scenario): "
                         f"{', '.join(all_names())}")
     p.add_argument("--repeat", type=int, default=1, metavar="N",
