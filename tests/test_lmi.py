@@ -329,7 +329,7 @@ def _rows_after(block: LmiRows, n_kd: int, kdots: list[np.ndarray], numpy_path: 
     _, _, A, lo, _, ctx = bound_block(block, n_kd)
     if numpy_path:
         for s in block._states:
-            s.small = None
+            s.small = False
     block.fill(ctx)
     out = [(A.copy(), lo.copy())]
     reports = np.zeros(len(block.report_names))
@@ -391,15 +391,17 @@ def test_kept_refinement_cuts_are_reevaluated_each_step_never_parked() -> None:
                 assert lam >= -block.tol
             f = s.filled
             filled_seen = max(filled_seen, f)
-            assert np.all(s.lo[s.r + f:] == -np.inf)
+            first = s.row0 + s.r  # the LMI's refinement slots, in the block's rows
+            assert np.all(block.lo[first + f:first + s.n_refine] == -np.inf)
             if not f:
                 continue
             R, dR, dRt = np.zeros((2, 2)), np.zeros((6, 2, 2)), np.zeros((2, 2))
             s.c.evaluate(rec.k, rec.t, R, dR, dRt)  # the k the step's rows were built at
-            Z = s.Z[:f].reshape(f, 2, 2)
+            Z = block._Z[first:first + f, s.off:s.off + 4].reshape(f, 2, 2)
+            assert np.allclose(np.einsum("jaa->j", Z), 1.0)  # unit directions ζ
             coef = np.einsum("jab,lab->jl", Z, dR)
             rhs = -block.gamma * np.einsum("jab,ab->j", Z, R)
-            got_A, got_lo = s.A[s.r:s.r + f], s.lo[s.r:s.r + f]
+            got_A, got_lo = block.A[first:first + f, 1:], block.lo[first:first + f]
             assert np.all(np.isfinite(got_lo))
             # a slot refined this step holds the new cut, written from the same formulas
             assert np.all(np.abs(got_A - coef) <= 1e-12 * (1 + np.abs(coef)))

@@ -230,8 +230,9 @@ class DaqpWorkspace:
             tol: Absolute tolerance.
         """
         args = self._check_args
-        args[-1].value = tol
-        return int(self._check_fn(*args)) == self.m
+        if args[-1].value != tol:
+            args[-1].value = tol
+        return self._check_fn(*args) == self.m
 
     def close(self) -> None:
         """Free DAQP's allocations (idempotent)."""

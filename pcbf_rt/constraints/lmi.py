@@ -12,8 +12,10 @@ one scalar row per eigenvector (an *eigen-cut*, eq. 25 restricted to ξ = ξ_j):
 The cuts are necessary conditions of the LMI, so they relax it (an outer approximation).
 **Refinement** recovers the exact condition: after a solve, M = Ṙ(k̇*) + γ_R R is formed; if
 λ_min(M) < −tol, the cut of its eigenvector ζ (ζᵀṘ(k̇)ζ ≥ −γ_R ζᵀRζ) is added and the QP is
-re-solved warm. Each LMI owns r + n_refine rows from compile time; refinement rows not used in a
-step keep lower bound −∞, so the sparsity never changes.
+re-solved warm. Each LMI owns r + n_refine rows from compile time, so the sparsity never
+changes: a new cut takes a free refinement slot, else the kept cut slackest at the answer;
+kept cuts stay and are re-evaluated at every later step's k (warm cuts, :meth:`LmiRows.fill`);
+slots never used keep lower bound −∞.
 
 **Sampled-data guard.** The cuts are a continuous-time condition (d/dt λ_min = ξᵀṘξ ≥ −γλ_min
 at a simple eigenvalue), but k moves by an Euler step. :meth:`LmiRows.guard_margin` returns
@@ -22,9 +24,10 @@ the cone. Backtracking is a last resort: it also shrinks the barrier's k-terms, 
 (10 refinement rows, tol 1e-6) are chosen so that it never fired in any measured replay.
 ``docs/lmi.md`` records the measurements behind the defaults.
 
-Hot path: every buffer is preallocated at compile time; 2×2 LMIs run on Python floats
-(:mod:`pcbf_rt.constraints.lmi_small`: closed-form eigen-decomposition, cuts and refinement),
-larger ones on NumPy with ``numpy.linalg.eigh``.
+Hot path: every buffer is preallocated at compile time and each LMI's rows come from two
+matrix products with its direction matrix (:class:`_State`); 2×2 eigen-decompositions are done
+in closed form on floats (:func:`pcbf_rt.constraints.lmi_small.eig2`), larger ones with
+``numpy.linalg.eigh``.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ from pcbf_rt.constraints.base import (
     StepContext,
     flat_view,
 )
-from pcbf_rt.constraints.lmi_small import Small2, eig2, quad
+from pcbf_rt.constraints.lmi_small import eig2
 from pcbf_rt.constraints.matrix_constraint import LmiConstraint, MatrixConstraint, sym_eig
 from pcbf_rt.errors import ModelError, ProblemError
 
@@ -58,49 +61,41 @@ nearly parallel last cuts (docs/lmi.md)."""
 
 
 class _State:
-    """Preallocated per-LMI buffers of an :class:`LmiRows` block."""
+    """One LMI's views into its block's stacked buffers, and its scratch.
 
-    def __init__(self, c: MatrixConstraint, n_kd: int, n_refine: int) -> None:
+    The block stacks the LMIs' data column-wise: LMI i owns columns ``off : off + r²`` of the
+    stacked vec(R), ∂vec(R)/∂k, vec(∂R/∂t) and of the direction matrix Z, and rows
+    ``row0 : row0 + r + n_refine`` of the block (r eigen-cuts, then its refinement slots).
+    """
+
+    def __init__(self, c: MatrixConstraint, n_refine: int, row0: int, off: int) -> None:
         r = c.size
-        self.c = c
-        self.r = r
-        self.R = np.zeros((r, r))
-        self.dR = np.zeros((n_kd, r, r))
-        self.dR_flat = self.dR.reshape(n_kd, r * r)
-        self.dRt = np.zeros((r, r))
-        self.R_flat = self.R.reshape(r * r)
-        self.dRt_flat = self.dRt.reshape(r * r)
-        self.M = np.zeros((r, r))
-        self.M_flat = self.M.reshape(r * r)
+        self.c, self.r, self.rr = c, r, r * r
+        self.n_refine, self.row0, self.off = n_refine, row0, off
+        self.cols: tuple[int, ...] = ()
+        # views into the block's stacked buffers, set by LmiRows.pattern
+        self.R: FloatArray = np.zeros((r, r))
+        self.dR: FloatArray = np.zeros((0, r, r))
+        self.dRt: FloatArray = np.zeros((r, r))
+        self.eig = np.zeros(r)
+        self.eig_f = flat_view(self.eig)
+        self.V = np.zeros((r, r))
         self.W3 = np.zeros((r, r, r))
         self.W = self.W3.reshape(r * r, r)
-        self.C = np.zeros((n_kd, r))
-        self.v = np.zeros((n_kd, r))
-        self.coef = np.zeros(n_kd)
-        self.eig = np.zeros(r)
-        self.V = np.zeros((r, r))
+        self.M = np.zeros((r, r))
         self.wM = np.zeros(r)
         self.VM = np.zeros((r, r))
+        self.ZZ = np.zeros((r, r))
+        self.slack = np.zeros(n_refine)
         self.guard_R = np.zeros((r, r))
+        self.small = r == 2
+        """Closed-form 2×2 eigen-decompositions on floats (``lmi_small.eig2``)."""
         self.used = 0
         """Refinement cuts added in the current step (the report's ``rounds``)."""
         self.filled = 0
-        """Refinement rows holding a cut (kept across steps, re-evaluated by fill)."""
-        self.n_refine = n_refine
-        self.Z = np.zeros((n_refine, r * r))
-        """Row j: vec(ζ_j ζ_jᵀ) of the cut direction in refinement slot j."""
-        self.neg_rhs = np.zeros(r * r)
-        self.slack = np.zeros(n_refine)
-        self.A = np.zeros((0, 0))
-        self.lo = np.zeros(0)
-        self.warm: list[tuple[FloatArray, FloatArray, FloatArray]] = []
-        """Per filled count f: views (Z[:f], slot rows of A, slot lower bounds)."""
-        self.row0 = 0
-        self.cols: tuple[int, ...] = ()
-        self.small: Small2 | None = None
+        """Refinement slots holding a cut (kept across steps, re-evaluated by fill)."""
         self.lam_at: tuple[list[float] | None, float] = (None, 0.0)
         """λ_min(Ṙ(k̇) + γ_R R) last computed by refine, with the k̇ it was computed at."""
-        self.eig_f = flat_view(self.eig)
 
 
 class LmiRows(RowBlock):
@@ -165,7 +160,7 @@ class LmiRows(RowBlock):
 
     # ----------------------------------------------------------------- compile
     def pattern(self, layout: Layout) -> BoolArray:
-        """Rows touch only the k̇ columns each LMI depends on.
+        """Rows touch only the k̇ columns each LMI depends on; allocate the stacked buffers.
 
         Each filter compiles its own deep copy of a problem's blocks, so filters sharing one
         problem never share these buffers.
@@ -174,7 +169,7 @@ class LmiRows(RowBlock):
         self._m = m
         mask = np.zeros((self.n_rows, layout.n_z), dtype=bool)
         self._states = []
-        row = 0
+        row = off = 0
         for c in self.constraints:
             c.set_dims(n_kd)
             cols = range(n_kd) if c.depends_on is None else c.depends_on
@@ -182,13 +177,37 @@ class LmiRows(RowBlock):
                 if not 0 <= l < n_kd:
                     raise ProblemError(f"LMI {c.name!r}: depends_on index {l} outside "
                                        f"[0, {n_kd})")
-            stop = row + c.size + self.n_refine
-            mask[row:stop, [m + l for l in cols]] = True
-            s = _State(c, n_kd, self.n_refine)
-            s.row0, s.cols = row, tuple(cols)
-            s.small = Small2(s.cols) if c.size == 2 else None
+            s = _State(c, self.n_refine, row, off)
+            s.cols = tuple(cols)
+            mask[row:row + s.r + self.n_refine, [m + l for l in cols]] = True
             self._states.append(s)
-            row = stop
+            row += s.r + self.n_refine
+            off += s.rr
+        # stacked: [vec R_i ...], ∂/∂k as (C, n_kd), [vec ∂R_i/∂t ...] in one buffer (one dot
+        # product checks every number the LMIs returned)
+        C = off
+        self._C = C
+        self._data = np.zeros(C * (n_kd + 2))
+        self._Rv = self._data[:C]
+        self._DR = self._data[C:C * (n_kd + 1)].reshape(C, n_kd)
+        self._dRtv = self._data[C * (n_kd + 1):]
+        self._rhs = np.zeros(C)
+        """−γ_R vec(R) − vec(∂R/∂t): row j of the block is Z_j·(∂vec R/∂k) k̇ ≥ Z_j·rhs."""
+        self._Mv = np.zeros(C)
+        self._Z = np.zeros((self.n_rows, C))
+        self._Zf = flat_view(self._Z)
+        self._pen = np.zeros(self.n_rows)
+        """0 on rows holding a cut, −∞ on refinement slots never used (added to lo)."""
+        for s in self._states:
+            cs = slice(s.off, s.off + s.rr)
+            s.R = self._Rv[cs].reshape(s.r, s.r)
+            s.dRt = self._dRtv[cs].reshape(s.r, s.r)
+            s.dR = self._DR[cs].T.reshape(n_kd, s.r, s.r)
+            if not np.shares_memory(s.dR, self._DR):  # pragma: no cover - numpy guarantees
+                raise ProblemError("internal: ∂R/∂k view is not a view")
+            self._pen[s.row0 + s.r:s.row0 + s.r + s.n_refine] = -INF
+        self._time_varying = any(c.time_varying for c in self.constraints)
+        self._any_small = any(s.small for s in self._states)
         return mask
 
     def bind(self, A: FloatArray, lo: FloatArray, hi: FloatArray) -> None:
@@ -196,166 +215,145 @@ class LmiRows(RowBlock):
         super().bind(A, lo, hi)
         hi[:] = INF
         lo[:] = -INF
-        self._Af, self._lof, self._nz = flat_view(A), flat_view(lo), A.shape[1]
-        row = 0
-        for s in self._states:
-            stop = row + s.r + self.n_refine
-            s.A = A[row:stop, self._m:]
-            s.lo = lo[row:stop]
-            s.warm = [(s.Z[:f], s.A[s.r:s.r + f], s.lo[s.r:s.r + f])
-                      for f in range(s.n_refine + 1)]
-            row = stop
+        self._lof, self._pen_f = flat_view(lo), flat_view(self._pen)
+        self._Ak = A[:, self._m:]
+        self._row_views = [(self._Z[i], self._Ak[i]) for i in range(self.n_rows)]
 
     def reset(self) -> None:
         """Drop the kept refinement cuts (their rows return to −∞ with the filter's reset)."""
         for s in self._states:
             s.used = s.filled = 0
-            s.Z[:] = 0.0
+            slots = slice(s.row0 + s.r, s.row0 + s.r + s.n_refine)
+            self._Z[slots] = 0.0
+            self._pen[slots] = -INF
             s.lam_at = (None, 0.0)
 
     # -------------------------------------------------------------------- step
     def fill(self, ctx: StepContext) -> None:
-        """Evaluate each R, diagonalise it, write its r eigen-cuts and re-evaluate kept cuts."""
-        k, t, g = ctx.k, ctx.t, self.gamma
+        """Evaluate each R, diagonalise it, write its r eigen-cuts and re-evaluate kept cuts.
+
+        Every row is a cut vec(ζζᵀ)·(Σ_l ∂vec R/∂k_l k̇_l) ≥ vec(ζζᵀ)·rhs of some direction ζ
+        (eq. 25 along ζ), so all rows of all LMIs come from two matrix products with the
+        stacked direction matrix Z: A = Z·∂vec R/∂k, lo = Z·rhs. Any direction gives a cut
+        that the exact condition implies, so refinement cuts of earlier steps are kept and
+        re-evaluated at this step's k (*warm cuts*): that tightens the relaxation without
+        changing the exact answer, and the directions that bound the last answer usually
+        bound this one's, which saves most re-solves. A slot once used never returns to −∞
+        (DAQP 0.11 returns NaN when a bound of a row in its working set becomes infinite).
+        """
+        k, t = ctx.k, ctx.t
         self._ctx = ctx
         for s in self._states:
-            c = s.c
             try:
-                c.evaluate(k, t, s.R, s.dR, s.dRt)
+                s.c.evaluate(k, t, s.R, s.dR, s.dRt)
             except ModelError:
                 raise
             except Exception as exc:  # a user model may raise anything: name the LMI
-                raise ModelError(c.name, f"evaluate raised {type(exc).__name__}: {exc}") from exc
-            if s.small is not None:
-                self._fill_small(s, s.small)
-                continue
-            if not math.isfinite(float(s.R.sum()) + float(s.dR_flat.sum())):
-                raise ModelError(c.name, "R or ∂R/∂k is not finite")
-            sym_eig(s.R, s.eig, s.V)
-            w, V = s.eig, s.V
-            r = s.r
-            # coefficient of k̇_l in the cut of ξ_j: ξ_jᵀ dR_l ξ_j = ⟨dR_l, ξ_jξ_jᵀ⟩ for all (l, j)
-            np.multiply(V[:, None, :], V[None, :, :], out=s.W3)
-            np.matmul(s.dR_flat, s.W, out=s.C)
-            s.A[:r] = s.C.T
-            lo = s.lo
-            np.multiply(w, -g, out=lo[:r])
-            if c.time_varying:
-                lo[:r] -= s.dRt.reshape(-1) @ s.W
-            self._refill(s)
+                raise ModelError(s.c.name, f"evaluate raised {type(exc).__name__}: "
+                                           f"{exc}") from exc
+        data = self._data
+        if not math.isfinite(float(np.dot(data, data))) and not np.isfinite(data).all():
+            self._name_bad()
+        Zf, C = self._Zf, self._C
+        Rl = self._Rv.tolist() if self._any_small else []
+        for s in self._states:
+            if s.small:
+                o = s.off
+                l0, l1, cs, sn = eig2((Rl[o], Rl[o + 1], Rl[o + 3]))
+                s.eig_f[0], s.eig_f[1] = l0, l1
+                xy0, xy1 = -sn * cs, cs * sn  # ξ_min = (−s, c), ξ_max = (c, s)
+                i = s.row0 * C + o
+                Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = sn * sn, xy0, xy0, cs * cs
+                i += C
+                Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = cs * cs, xy1, xy1, sn * sn
+            else:
+                sym_eig(s.R, s.eig, s.V)
+                V = s.V
+                np.multiply(V[:, None, :], V[None, :, :], out=s.W3)  # W[:, j] = vec(ξ_jξ_jᵀ)
+                self._Z[s.row0:s.row0 + s.r, s.off:s.off + s.rr] = s.W.T
+            s.used = 0
+            s.lam_at = (None, 0.0)
+        rhs = self._rhs
+        np.multiply(self._Rv, -self.gamma, out=rhs)
+        if self._time_varying:
+            rhs -= self._dRtv
+        np.matmul(self._Z, self._DR, out=self._Ak)
+        np.matmul(self._Z, rhs, out=self.lo)
+        self.lo += self._pen
 
-    def _write_row(self, s: _State, row: int, coefs: list[float], lo: float) -> None:
-        """Row ``row`` of the block: ``coefs`` on the LMI's k̇ columns, lower bound ``lo``."""
-        Af, off = self._Af, row * self._nz + self._m
-        for l, v in zip(s.cols, coefs, strict=True):
-            Af[off + l] = v
-        self._lof[row] = lo
+    def _name_bad(self) -> None:
+        """Raise ModelError naming the first LMI whose R, ∂R/∂k or ∂R/∂t is not finite."""
+        for s in self._states:
+            if not (np.isfinite(s.R).all() and np.isfinite(s.dR).all()
+                    and np.isfinite(s.dRt).all()):
+                raise ModelError(s.c.name, "R, ∂R/∂k or ∂R/∂t is not finite")
 
-    def _fill_small(self, s: _State, sm: Small2) -> None:
-        """The r = 2 cuts on floats (``lmi_small``); refinement rows of the last step parked."""
-        c = s.c
-        sm.load(s.R, s.dR_flat, s.dRt if c.time_varying else None)
-        l0, l1, cs, sn = eig2(sm.R)
-        cut0, cut1 = sm.cut(-sn, cs), sm.cut(cs, sn)
-        lo0, lo1 = -self.gamma * l0, -self.gamma * l1
-        if c.time_varying:
-            lo0 -= quad(sm.dRt, -sn, cs)
-            lo1 -= quad(sm.dRt, cs, sn)
-        if not math.isfinite(lo0 + lo1 + sum(cut0) + sum(cut1)):
-            raise ModelError(c.name, "R or ∂R/∂k is not finite")
-        s.eig_f[0], s.eig_f[1] = l0, l1
-        row = s.row0
-        self._write_row(s, row, cut0, lo0)
-        self._write_row(s, row + 1, cut1, lo1)
-        self._refill(s)
+    def _rates(self, kdot: FloatArray) -> list[float]:
+        """Stacked vec M = Σ_l ∂vec R/∂k_l k̇_l − rhs = vec(Ṙ(k̇) + γ_R R) (eq. 25) in ``_Mv``.
 
-    def _refill(self, s: _State) -> None:
-        """Re-evaluate the kept refinement cuts at this step's R, ∂R/∂k and ∂R/∂t (warm cuts).
-
-        Every direction ζ gives a cut ζᵀ(Ṙ(k̇) + γ_R R)ζ ≥ 0 that the exact condition (eq. 25)
-        implies, so keeping earlier steps' directions tightens the relaxation without changing
-        the exact answer; the directions that bound the last step's answer usually bound this
-        one's, which saves most re-solves. A slot once used is never parked at −∞ again
-        (DAQP 0.11 returns NaN when a bound of a row in its working set becomes infinite).
+        Returns:
+            ``_Mv`` as floats if some LMI is 2×2 (else empty).
         """
-        s.used = 0
-        s.lam_at = (None, 0.0)
-        f = s.filled
-        if not f:
-            return
-        Z, A_slots, lo_slots = s.warm[f]
-        np.matmul(Z, s.dR_flat.T, out=A_slots)
-        rhs = s.neg_rhs
-        np.multiply(s.R_flat, -self.gamma, out=rhs)
-        if s.c.time_varying:
-            rhs -= s.dRt_flat
-        np.matmul(Z, rhs, out=lo_slots)
+        M = self._Mv
+        np.matmul(self._DR, kdot, out=M)
+        M -= self._rhs
+        return M.tolist() if self._any_small else []
 
-    def _slot(self, s: _State, M_flat: FloatArray | list[float]) -> int:
+    def _lam_min(self, s: _State, Ml: list[float]) -> tuple[float, tuple[float, float]]:
+        """λ_min of LMI s's M (from :meth:`_rates`) and, for 2×2, its eigenvector.
+
+        For r > 2 the eigenvector is left in ``s.VM[:, 0]``.
+        """
+        if s.small:
+            o = s.off
+            lam, _, cs, sn = eig2((Ml[o], Ml[o + 1], Ml[o + 3]))
+            return lam, (-sn, cs)
+        sym_eig(self._Mv[s.off:s.off + s.rr].reshape(s.r, s.r), s.wM, s.VM)
+        return float(s.wM[0]), (0.0, 0.0)
+
+    def _slot(self, s: _State) -> int:
         """Refinement slot for a new cut: a free one, else the kept cut slackest at M.
 
-        ``M_flat`` is vec(Ṙ(k̇*) + γ_R R) at the current answer; the slack of slot j is
-        Z_j·vec(M) = ζ_jᵀ M ζ_j. Cuts added this step bind the answer (slack ≈ 0), so they
-        are not the ones replaced.
+        ``_Mv`` holds vec(Ṙ(k̇*) + γ_R R) at the current answer, so the slack of slot j is
+        Z_j·vec(M) = ζ_jᵀMζ_j. Cuts added this step bind the answer (slack ≈ 0), so they are
+        not the ones replaced.
         """
         f = s.filled
         if f < s.n_refine:
             s.filled = f + 1
             return f
-        np.matmul(s.Z, M_flat, out=s.slack)
+        first = s.row0 + s.r
+        cs = slice(s.off, s.off + s.rr)
+        np.matmul(self._Z[first:first + s.n_refine, cs], self._Mv[cs], out=s.slack)
         return int(np.argmax(s.slack))
-
-    def _exact(self, s: _State, kdot: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Eigen-decomposition of M = Ṙ(k̇) + γ_R R (eq. 25) at ``kdot``."""
-        np.matmul(kdot, s.dR_flat, out=s.M_flat)
-        s.M += self.gamma * s.R
-        if s.c.time_varying:
-            s.M += s.dRt
-        sym_eig(s.M, s.wM, s.VM)
-        return s.wM, s.VM
 
     def refine(self, ctx: StepContext) -> bool:
         """Add the cut of λ_min(Ṙ(k̇*) + γ_R R) for every LMI where it is < −tol."""
         kdot = ctx.z[self._m:]
         kd = kdot.tolist()
+        Ml = self._rates(kdot)
         changed = False
         for s in self._states:
             if s.used >= s.n_refine:
                 continue
-            sm = s.small
-            if sm is not None:
-                tv = s.c.time_varying
-                M = sm.rate(kd, self.gamma, tv)
-                lam, _, cs, sn = eig2(M)
-                s.lam_at = (kd, lam)
-                if lam >= -self.tol:
-                    continue
-                x, y = -sn, cs
-                rhs = -self.gamma * quad(sm.R, x, y)
-                if tv:
-                    rhs -= quad(sm.dRt, x, y)
-                m11, m12, m22 = M
-                slot = self._slot(s, [m11, m12, m12, m22])
+            lam, (x, y) = self._lam_min(s, Ml)
+            s.lam_at = (kd, lam)
+            if lam >= -self.tol:
+                continue
+            row = s.row0 + s.r + self._slot(s)
+            z_row, a_row = self._row_views[row]
+            if s.small:
                 xy = x * y
-                s.Z[slot] = (x * x, xy, xy, y * y)
-                self._write_row(s, s.row0 + s.r + slot, sm.cut(x, y), rhs)
-                s.used += 1
-                changed = True
-                continue
-            w, V = self._exact(s, kdot)
-            if w[0] >= -self.tol:
-                continue
-            r = s.r
-            zeta = V[:, 0]
-            np.matmul(s.dR, zeta, out=s.v)
-            np.matmul(s.v, zeta, out=s.coef)
-            rhs = -self.gamma * float(zeta @ s.R @ zeta)
-            if s.c.time_varying:
-                rhs -= float(zeta @ s.dRt @ zeta)
-            row = r + self._slot(s, s.M_flat)
-            s.Z[row - r] = np.outer(zeta, zeta).reshape(-1)
-            s.A[row] = s.coef
-            s.lo[row] = rhs
+                i = row * self._C + s.off
+                Zf = self._Zf
+                Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = x * x, xy, xy, y * y
+            else:
+                zeta = s.VM[:, 0]
+                np.multiply(zeta[:, None], zeta[None, :], out=s.ZZ)
+                z_row[s.off:s.off + s.rr] = s.ZZ.reshape(-1)
+            np.matmul(z_row, self._DR, out=a_row)
+            self._lof[row] = float(np.dot(z_row, self._rhs))
+            self._pen_f[row] = 0.0
             s.used += 1
             changed = True
         return changed
@@ -365,18 +363,20 @@ class LmiRows(RowBlock):
         ctx = self._ctx  # the filter reports with ctx.z = the chosen solution
         kdot = ctx.z[self._m:] if ctx is not None else None
         kd = kdot.tolist() if kdot is not None else []
+        Ml: list[float] | None = None
         i = 0
         for s in self._states:
             out[i:i + s.r] = s.eig
             i += s.r
             if kdot is None:
                 out[i] = math.nan
-            elif s.small is not None:
-                at, lam = s.lam_at  # refine's last evaluation is usually at the final k̇
-                out[i] = lam if at == kd else eig2(s.small.rate(kd, self.gamma,
-                                                                s.c.time_varying))[0]
             else:
-                out[i] = self._exact(s, kdot)[0][0]
+                at, lam = s.lam_at  # refine's last evaluation is usually at the final k̇
+                if at != kd:
+                    if Ml is None:
+                        Ml = self._rates(kdot)
+                    lam = self._lam_min(s, Ml)[0]
+                out[i] = lam
             out[i + 1] = s.used
             i += 2
 
