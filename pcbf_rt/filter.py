@@ -141,6 +141,7 @@ class SafetyFilter:
         self.qp = CompiledQP(self.layout, blocks, problem.W, problem.mu, problem.V)
         live = self.qp.fill_blocks
         self._guarded = [b for b in live if type(b).guard_margin is not RowBlock.guard_margin]
+        self._check_guard = False
         self.guard = guard
         self.max_refine_rounds = (sum(b.refine_rounds for b in blocks)
                                   if max_refine_rounds is None else max_refine_rounds)
@@ -176,6 +177,16 @@ class SafetyFilter:
         self.last: StepRecord | None = None
 
     # ------------------------------------------------------------------ state
+    @property
+    def guard(self) -> bool:
+        """Whether the sample-exact guard backtracks the k-step (design §5)."""
+        return self._guard
+
+    @guard.setter
+    def guard(self, on: bool) -> None:
+        self._guard = bool(on)
+        self._check_guard = self._guard and bool(self._guarded)
+
     @property
     def blocks(self) -> tuple[RowBlock, ...]:
         """The compiled row blocks of this filter, in row order (the filter's own copies)."""
@@ -359,24 +370,33 @@ class SafetyFilter:
 
         ``kdot`` (a view of the snapshot) is scaled by the returned s in place.
         """
-        retract, dt, dk = self._retract, self.dt, self._dk_flat
+        dt, dk = self.dt, self._dk_flat
         kd = kdot.tolist()
-        check = self.guard and bool(self._guarded)
+        for i, v in enumerate(kd):
+            dk[i] = v * dt
+        self._retract(self._k, self._dk, self._k_next)
+        if not self._check_guard:
+            return 1.0
         t_next = t + dt
-        scale = 1.0
-        for _ in range(_GUARD_HALVINGS):
+        for block in self._guarded:
+            if block.guard_margin(self._k_next, t_next) < -GUARD_TOL:
+                return self._backtrack(kdot, kd, t_next)
+        return 1.0
+
+    def _backtrack(self, kdot: FloatArray, kd: list[float], t_next: float) -> float:
+        """The guard's halvings after the full step failed (design §5)."""
+        retract, dt, dk = self._retract, self.dt, self._dk_flat
+        scale = 0.5
+        for _ in range(_GUARD_HALVINGS - 1):
             h = scale * dt
             for i, v in enumerate(kd):
                 dk[i] = v * h
             retract(self._k, self._dk, self._k_next)
-            if not check:
-                return 1.0
             for block in self._guarded:
                 if block.guard_margin(self._k_next, t_next) < -GUARD_TOL:
                     break
             else:
-                if scale != 1.0:
-                    kdot *= scale
+                kdot *= scale
                 return scale
             scale *= 0.5
         self._k_next[:] = self._k

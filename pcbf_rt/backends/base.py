@@ -129,8 +129,8 @@ class Backend(ABC):
                 if not self._answer_finite():
                     self.error = "solver returned a non-finite solution"
                     status = QpStatus.ERROR
-                elif verify and self.options.verify_tol > 0:
-                    status = self._verify()
+                elif verify and (tol := self.options.verify_tol) > 0 and not self._rows_hold(tol):
+                    status = self._verify_relative()
         if status is not QpStatus.SOLVED:
             self._failed(status)
         return status
@@ -141,9 +141,10 @@ class Backend(ABC):
         Returns:
             SOLVED, or ERROR with ``error`` set and the warm start reset.
         """
-        if self.options.verify_tol <= 0:
+        tol = self.options.verify_tol
+        if tol <= 0 or self._rows_hold(tol):
             return QpStatus.SOLVED
-        status = self._verify()
+        status = self._verify_relative()
         if status is not QpStatus.SOLVED:
             self._failed(status)
         return status
@@ -179,13 +180,14 @@ class Backend(ABC):
         np.maximum(gap, over, out=gap)
         return bool(gap.max() <= tol)
 
-    def _verify(self) -> QpStatus:
-        """Check lo ≤ A z ≤ hi to ``verify_tol``·(1 + |bound|) (fast path: absolute test)."""
+    def _verify_relative(self) -> QpStatus:
+        """Check lo ≤ A z ≤ hi to ``verify_tol``·(1 + |bound|), naming the first bad row.
+
+        Called only after the absolute test (:meth:`_rows_hold`) failed.
+        """
         qp = self.qp
         assert qp is not None
         tol = self.options.verify_tol
-        if self._rows_hold(tol):
-            return QpStatus.SOLVED
         Az, gap, over = self._Az, self._gap, self._over
         np.dot(qp.A, self.z, out=Az)
         np.subtract(qp.lo, Az, out=gap)

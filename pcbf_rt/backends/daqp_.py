@@ -87,21 +87,28 @@ class DaqpBackend(Backend):
         if self.direct:
             work = self._work
             assert work is not None
-            flag = work.solve()
-            if work.fval != work.fval:
-                flag = self._cold_retry()
-            else:
-                self.iterations = work.iterations
+            # DaqpWorkspace.solve inlined: two ctypes calls on prebuilt arguments
+            flag = work.update_fn(*work.update_args)
+            if flag >= 0:
+                work.solve_fn(*work.solve_args)
+                res = work.res
+                if res.fval != res.fval:
+                    flag = self._cold_retry()
+                else:
+                    flag = res.exitflag
+                    self.iterations = res.iter
         else:
             flag = self._solve_model_path()
         return _STATUS.get(flag, QpStatus.ERROR)
 
     def _rows_hold(self, tol: float) -> bool:
         # DAQP's own loop over the rows (0.4 µs; the base class's is 1.7 on 9 rows)
-        if self.direct:
-            work = self._work
-            assert work is not None
-            return work.rows_hold(tol)
+        work = self._work
+        if self.direct and work is not None:
+            args = work.check_args
+            if args[-1].value != tol:
+                args[-1].value = tol
+            return bool(work.check_fn(*args) == work.m)
         return super()._rows_hold(tol)
 
     def _solve_model_path(self) -> int:

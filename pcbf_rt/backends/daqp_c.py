@@ -193,15 +193,16 @@ class DaqpWorkspace:
             s.time_limit = time_limit
         # as daqp.Model.update: after a structural update the working set is DAQP's own
         qp.sense = work.sense
-        self._res = Result(_ptr(z), _ptr(self._lam), 0.0, 0.0, 0, 0, 0, 0.0, 0.0)
-        self._args = (UPDATE_M | UPDATE_v | UPDATE_d | UPDATE_sense, C.byref(work),
-                      C.byref(qp))
-        self._solve_args = (C.byref(self._res), C.byref(work))
-        self._update_fn = hot.daqp_update_ldp
-        self._solve_fn = hot.daqp_solve
-        self._check_fn = hot.daqp_first_violating
-        self._check_args = (_ptr(z), _ptr(A), _ptr(bupper), _ptr(blower), n, m, 0,
-                            C.c_double(0.0))
+        # the hot path's calls and their prebuilt arguments (public: the DAQP backend inlines
+        # solve and rows_hold to save two Python frames per solve)
+        self.res = Result(_ptr(z), _ptr(self._lam), 0.0, 0.0, 0, 0, 0, 0.0, 0.0)
+        self.update_fn, self.solve_fn = hot.daqp_update_ldp, hot.daqp_solve
+        self.update_args = (UPDATE_M | UPDATE_v | UPDATE_d | UPDATE_sense, C.byref(work),
+                            C.byref(qp))
+        self.solve_args = (C.byref(self.res), C.byref(work))
+        self.check_fn = hot.daqp_first_violating
+        self.check_args = (_ptr(z), _ptr(A), _ptr(bupper), _ptr(blower), n, m, 0,
+                           C.c_double(0.0))
         self.m = m
         self.iterations = 0
         self.fval = 0.0
@@ -212,11 +213,11 @@ class DaqpWorkspace:
         Returns:
             DAQP's exit flag (> 0 solved); ``z``, ``iterations`` and ``fval`` are updated.
         """
-        flag: int = self._update_fn(*self._args)
+        flag: int = self.update_fn(*self.update_args)
         if flag < 0:
             return flag
-        self._solve_fn(*self._solve_args)
-        res = self._res
+        self.solve_fn(*self.solve_args)
+        res = self.res
         self.iterations = res.iter
         self.fval = res.fval
         return int(res.exitflag)
@@ -229,10 +230,10 @@ class DaqpWorkspace:
         Args:
             tol: Absolute tolerance.
         """
-        args = self._check_args
+        args = self.check_args
         if args[-1].value != tol:
             args[-1].value = tol
-        return self._check_fn(*args) == self.m
+        return bool(self.check_fn(*args) == self.m)
 
     def close(self) -> None:
         """Free DAQP's allocations (idempotent)."""
