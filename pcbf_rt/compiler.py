@@ -181,7 +181,10 @@ class CompiledQP(QpData):
         self._q_flat = flat_view(self.q)
         self.fill_blocks = self._attach_fused()
         self.uses_dynamics = any(b.uses_dynamics for b in self.fill_blocks)
-        self._check_finite = not all(b.writes_finite for b in self.fill_blocks)
+        self._unchecked = tuple((b.A, b.lo, b.hi) for b in self.fill_blocks
+                                if not b.writes_finite)
+        """Row views of the blocks that do not promise finite rows (checked every fill)."""
+        self._check_finite = bool(self._unchecked)
 
     def _attach_fused(self) -> tuple[RowBlock, ...]:
         """Hand each fusing block its fused blocks; return the blocks :meth:`fill` calls."""
@@ -229,11 +232,13 @@ class CompiledQP(QpData):
                 raise
             except Exception as exc:  # a block's model code failed: name the block
                 raise ModelError(block.name, f"{type(exc).__name__}: {exc}") from exc
-        # one BLAS call for A; the bounds' sums are NaN iff some bound is NaN or a lower bound
-        # is +inf / an upper bound −inf (−inf + inf), the cases _name_bad_rows names
-        if self._check_finite and (not math.isfinite(float(np.vdot(self.A, self.A)))
-                or math.isnan(sum(self.lo.tolist())) or math.isnan(sum(self.hi.tolist()))):
-            self._name_bad_rows()
+        # per block that does not promise finite rows: one BLAS call for A, and the bounds'
+        # sums, which are −inf / +inf or finite unless some lower bound is NaN or +inf (some
+        # upper bound NaN or −inf), the cases _name_bad_rows names
+        for A, lo, hi in self._unchecked:
+            slo, shi = sum(lo.tolist()), sum(hi.tolist())
+            if (not math.isfinite(float(np.vdot(A, A))) or not (slo < INF) or not (shi > -INF)):
+                self._name_bad_rows()
 
     def _name_bad_rows(self) -> None:
         bad = ~np.isfinite(self.A).all(axis=1) | np.isnan(self.lo) | np.isnan(self.hi)

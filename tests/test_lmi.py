@@ -409,3 +409,35 @@ def test_kept_refinement_cuts_are_reevaluated_each_step_never_parked() -> None:
         x = sc.plant(x, float(u[0]))
     assert filled_seen == block.n_refine  # the replay exercises slot replacement too
     assert flt.backend.cold_retries == 0
+
+
+def test_float_values_of_the_4_2_lmis_match_their_array_values() -> None:
+    """``value2`` (the guard's float path) returns exactly what ``value`` writes (the same
+    formulas), on 200 random k."""
+    from pcbf_rt.models.lmi import InputLmi, LyapunovLmi, StateLmi
+
+    rng = np.random.default_rng(3)
+    for c in (LyapunovLmi(), InputLmi(), StateLmi()):
+        for _ in range(200):
+            k = rng.normal(size=6)
+            R = np.zeros((2, 2))
+            c.value(k, 0.0, R)
+            assert c.value2(k.tolist(), 0.0) == (R[0, 0], R[0, 1], R[1, 1])
+            assert R[0, 1] == R[1, 0]
+
+
+@pytest.mark.parametrize("float_path", [True, False])
+def test_guard_margin_is_minus_inf_for_a_non_finite_r(float_path: bool) -> None:
+    """A NaN in R at the candidate k must fail the guard (a NaN margin would compare false
+    against the threshold and pass); on both the float and the array path."""
+    from pcbf_rt.models.lmi import StateLmi
+
+    c = StateLmi()
+    block = LmiRows([c], 1.0)
+    layout = Layout(n_x=1, n_u=1, n_k=6, n_kd=6)
+    block.pattern(layout)
+    block._states[0].value2 = float_path
+    k = np.array([0.1, 1.0, 0.0, 1.0, 0.0, 0.0])
+    assert block.guard_margin(k, 0.0) == pytest.approx(0.8)  # λ_min(P − diag(2b, 0))
+    k[1] = np.nan
+    assert block.guard_margin(k, 0.0) == -np.inf

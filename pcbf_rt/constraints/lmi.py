@@ -90,6 +90,8 @@ class _State:
         self.guard_R = np.zeros((r, r))
         self.small = r == 2
         """Closed-form 2×2 eigen-decompositions on floats (``lmi_small.eig2``)."""
+        self.value2 = r == 2 and type(c).value2 is not MatrixConstraint.value2
+        """The guard reads R through ``c.value2`` (floats)."""
         self.used = 0
         """Refinement cuts added in the current step (the report's ``rounds``)."""
         self.filled = 0
@@ -109,6 +111,8 @@ class LmiRows(RowBlock):
     """
 
     soft = True
+    writes_finite = True
+    """Every row comes from the directions (finite) and R, ∂R/∂k, ∂R/∂t, which fill checks."""
 
     def __init__(
         self,
@@ -383,7 +387,8 @@ class LmiRows(RowBlock):
     def guard_margin(self, k: FloatArray, t: float) -> float:
         """Return min_i λ_min(R_i(k, t)) for the sample-exact guard (design §5).
 
-        Also usable on a block that no filter compiled (e.g. to check a start point).
+        −inf if some R_i is not finite (the guard then halves the step). Also usable on a
+        block that no filter compiled (e.g. to check a start point).
         """
         best = INF
         if not self._states:
@@ -391,15 +396,21 @@ class LmiRows(RowBlock):
                 R = np.zeros((c.size, c.size))
                 c.value(k, t, R)
                 best = min(best, float(np.linalg.eigvalsh(R)[0]))
-            return best
+            return best if best == best else -INF
+        kl: list[float] | None = None
         for s in self._states:
-            s.c.value(k, t, s.guard_R)
-            if s.r == 2:
-                (a, b), (_, d) = s.guard_R.tolist()
-                lam = eig2((a, b, d))[0]
+            if s.value2:  # floats all the way (the §4.2 LMIs)
+                if kl is None:
+                    kl = k.tolist()
+                lam = eig2(s.c.value2(kl, t))[0]
             else:
-                sym_eig(s.guard_R, s.wM, s.VM)
-                lam = float(s.wM[0])
-            if lam < best:
-                best = lam
+                s.c.value(k, t, s.guard_R)
+                if s.r == 2:
+                    (a, b), (_, d) = s.guard_R.tolist()
+                    lam = eig2((a, b, d))[0]
+                else:
+                    sym_eig(s.guard_R, s.wM, s.VM)
+                    lam = float(s.wM[0])
+            if not lam >= best:  # also NaN: a non-finite R must not pass the guard
+                best = lam if lam == lam else -INF
         return best

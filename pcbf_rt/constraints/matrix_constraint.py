@@ -7,7 +7,6 @@
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -16,6 +15,7 @@ import numpy as np
 
 from pcbf_rt.constraints._checks import call_array
 from pcbf_rt.constraints.base import FloatArray
+from pcbf_rt.constraints.lmi_small import eig2
 from pcbf_rt.errors import ModelError, ProblemError
 
 
@@ -32,12 +32,7 @@ def sym_eig(M: FloatArray, w: FloatArray, V: FloatArray) -> None:
         V: Output eigenvectors, shape (r, r).
     """
     if M.shape[0] == 2:
-        a, b, d = float(M[0, 0]), float(M[0, 1]), float(M[1, 1])
-        mean, half = 0.5 * (a + d), 0.5 * (a - d)
-        rad = math.hypot(half, b)
-        theta = 0.5 * math.atan2(b, half)
-        c, s = math.cos(theta), math.sin(theta)
-        w[0], w[1] = mean - rad, mean + rad
+        w[0], w[1], c, s = eig2((float(M[0, 0]), float(M[0, 1]), float(M[1, 1])))
         V[0, 0], V[1, 0] = -s, c
         V[0, 1], V[1, 1] = c, s
         return
@@ -74,6 +69,17 @@ class MatrixConstraint(ABC):
             dR: Output ∂R/∂k_l for every tangent coordinate l, shape (n_kd, r, r).
             dRt: Output ∂R/∂t in [1/s], shape (r, r) (left untouched if not time-varying).
         """
+
+    def value2(self, k: list[float], t: float) -> tuple[float, float, float]:
+        """Optional float path for r = 2: R(k, t) as (r11, r12, r22), k given as floats.
+
+        The sample-exact guard uses it instead of :meth:`value` when a subclass overrides it
+        (the §4.2 LMIs do: no array writes on candidate k). Not overridden here.
+
+        Raises:
+            NotImplementedError: Always, in the base class.
+        """
+        raise NotImplementedError
 
     def value(self, k: FloatArray, t: float, R: FloatArray) -> None:
         """Write R(k, t) into ``R`` (shape (r, r)); the guard calls this on candidate k.

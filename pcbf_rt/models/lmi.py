@@ -97,10 +97,14 @@ class LyapunovLmi(MatrixConstraint):
     def __init__(self, name: str = "R1") -> None:
         self.name = name
 
+    def value2(self, k: list[float], t: float) -> tuple[float, float, float]:
+        """R1(k) as (r11, r12, r22)."""
+        _, p1, p2, p3, k1, k2 = k
+        return 2.0 * p2 * k1, -p1 + p2 * k2 + p3 * k1, 2.0 * (p3 * k2 - p2)
+
     def value(self, k: FloatArray, t: float, R: FloatArray) -> None:
         """Write R1(k) into ``R``."""
-        _, p1, p2, p3, k1, k2 = k.tolist()
-        _sym2(R, 2.0 * p2 * k1, -p1 + p2 * k2 + p3 * k1, 2.0 * (p3 * k2 - p2))
+        _sym2(R, *self.value2(k.tolist(), t))
 
     def evaluate(self, k: FloatArray, t: float, R: FloatArray, dR: FloatArray,
                  dRt: FloatArray) -> None:
@@ -126,10 +130,14 @@ class InputLmi(MatrixConstraint):
     def __init__(self, name: str = "R2") -> None:
         self.name = name
 
+    def value2(self, k: list[float], t: float) -> tuple[float, float, float]:
+        """R2(k) as (r11, r12, r22)."""
+        b, p1, p2, p3, k1, k2 = k
+        return p1 - 2.0 * b * k1 * k1, p2 - 2.0 * b * k1 * k2, p3 - 2.0 * b * k2 * k2
+
     def value(self, k: FloatArray, t: float, R: FloatArray) -> None:
         """Write R2(k) into ``R``."""
-        b, p1, p2, p3, k1, k2 = k.tolist()
-        _sym2(R, p1 - 2.0 * b * k1 * k1, p2 - 2.0 * b * k1 * k2, p3 - 2.0 * b * k2 * k2)
+        _sym2(R, *self.value2(k.tolist(), t))
 
     def evaluate(self, k: FloatArray, t: float, R: FloatArray, dR: FloatArray,
                  dRt: FloatArray) -> None:
@@ -160,10 +168,14 @@ class StateLmi(MatrixConstraint):
         self._dR[_B_, 0, 0] = -2.0
         self._dR[_P_] = _EP
 
+    def value2(self, k: list[float], t: float) -> tuple[float, float, float]:
+        """R3(k) as (r11, r12, r22)."""
+        b, p1, p2, p3 = k[:4]
+        return p1 - 2.0 * b, p2, p3
+
     def value(self, k: FloatArray, t: float, R: FloatArray) -> None:
         """Write R3(k) into ``R``."""
-        b, p1, p2, p3 = k.tolist()[:4]
-        _sym2(R, p1 - 2.0 * b, p2, p3)
+        _sym2(R, *self.value2(k.tolist(), t))
 
     def evaluate(self, k: FloatArray, t: float, R: FloatArray, dR: FloatArray,
                  dRt: FloatArray) -> None:
@@ -239,6 +251,8 @@ class RateLimit(RowBlock):
 
     k̇ = 0 satisfies them, so they never make a step infeasible; they are not soft.
     """
+
+    constant = True
 
     def __init__(self, kappa: float) -> None:
         self.name = "rate_limit"
