@@ -203,6 +203,14 @@ class CompiledQP(QpData):
         self.fused = frozenset(fused)
         return tuple(b for b in self.blocks if b.name not in fused and not b.constant)
 
+    def reference_weights(self) -> tuple[list[float] | None, memoryview[float]]:
+        """(diag(−2W) as floats, or None if W is not diagonal; a flat view of q).
+
+        With a diagonal W the caller may write q[i] = −2W_ii·u_ref[i] itself (the filter does,
+        saving a call); otherwise :meth:`set_reference` does the product.
+        """
+        return self._neg2w_diag, self._q_flat
+
     def set_reference(self, u_ref: FloatArray, values: list[float] | None = None) -> None:
         """Write q = (−2W·u_ref, 0) in place.
 

@@ -139,6 +139,7 @@ class SafetyFilter:
             self._report_views.append(snap[off:off + len(b.report_names)])
             off += len(b.report_names)
         self.qp = CompiledQP(self.layout, blocks, problem.W, problem.mu, problem.V)
+        self._q_diag, self._q_flat = self.qp.reference_weights()
         live = self.qp.fill_blocks
         self._guarded = [b for b in live if type(b).guard_margin is not RowBlock.guard_margin]
         self._check_guard = False
@@ -306,7 +307,12 @@ class SafetyFilter:
         if marks is not None:
             marks.append(time.perf_counter_ns())
         qp.fill(ctx)
-        qp.set_reference(self._uref, us)
+        if self._q_diag is not None:  # q = −2W·u_ref for diagonal W, item by item
+            qf = self._q_flat
+            for i, (w, u) in enumerate(zip(self._q_diag, us, strict=True)):
+                qf[i] = w * u
+        else:
+            qp.set_reference(self._uref, us)
         if marks is not None:
             marks.append(time.perf_counter_ns())
 

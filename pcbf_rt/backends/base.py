@@ -126,7 +126,7 @@ class Backend(ABC):
         else:
             self.error = ""
             if status is QpStatus.SOLVED:
-                if not self._answer_finite():
+                if not math.isfinite(sum(self.z.tolist())) and not all_finite(self.z):
                     self.error = "solver returned a non-finite solution"
                     status = QpStatus.ERROR
                 elif verify and (tol := self.options.verify_tol) > 0 and not self._rows_hold(tol):
@@ -157,10 +157,6 @@ class Backend(ABC):
             self.reset_warm_start()
         except Exception as exc:  # pragma: no cover - reported, never raised
             self.error += f"; reset failed: {exc}"
-
-    def _answer_finite(self) -> bool:
-        """Whether every entry of ``z`` is finite (a backend may know it more cheaply)."""
-        return math.isfinite(sum(self.z.tolist())) or all_finite(self.z)
 
     def _rows_hold(self, tol: float) -> bool:
         """Fast absolute test lo − tol ≤ A z ≤ hi + tol (False for NaN); z is finite here."""
