@@ -30,6 +30,7 @@ from pcbf_rt.record import InfeasiblePolicy, RecordSpec, StepRecord, StepStatus
 _INF = math.inf
 _F64 = np.dtype(np.float64)
 _ndarray = np.ndarray
+_tuple_new = tuple.__new__
 _clock = time.perf_counter
 _GUARD_HALVINGS = 30
 GUARD_TOL = 1e-12
@@ -129,6 +130,7 @@ class SafetyFilter:
         self._spec = spec = RecordSpec.make(problem.n_u, space.tangent_dim, space.dim,
                                             n_pieces, n_rho, len(self.report_names))
         self._snap = snap = np.zeros(spec.size)
+        self._u_slice = spec.u
         self._z_view = snap[:self.layout.n_z]
         self._kdot_view = snap[spec.kdot]
         self.barrier.use_buffers(snap[spec.pieces], snap[spec.imposed])
@@ -361,15 +363,17 @@ class SafetyFilter:
         scale = self._advance_k(self._kdot_view, tf)
         if marks is not None:
             marks.append(time.perf_counter_ns())
-        record = StepRecord(tf, self._snap.copy(), self._spec, status, qp_status,
-                            self.barrier.h, slack, iterations, solves, solve_time, scale,
-                            error, missed)
+        data = self._snap.copy()
+        # StepRecord's fields in order, without the NamedTuple's Python-level __new__
+        record = _tuple_new(StepRecord, (tf, data, self._spec, status, qp_status,
+                                         self.barrier.h, slack, iterations, solves,
+                                         solve_time, scale, error, missed))
         np.copyto(self._k, self._k_next)
         self._t_last = tf
         self.last = record
         if marks is not None:
             marks.append(time.perf_counter_ns())
-        return record.u
+        return data[self._u_slice]  # record.u
 
     def _advance_k(self, kdot: FloatArray, t: float) -> float:
         """k_next = retract(k, s·dt·k̇) with the largest s ∈ {1, ½, ¼, …, 0} keeping ρ ≥ 0.

@@ -284,3 +284,18 @@ def test_fused_acc_rows_skip_the_compiler_check_but_still_name_a_bad_signal(bad:
     problem = acc.make_problem(sc.leader)
     problem._alpha = lambda h: h + h**3  # a user's non-linear α (no public setter)
     assert SafetyFilter(problem, dt=0.01).qp._check_finite
+
+
+def test_the_filter_builds_complete_step_records() -> None:
+    """The filter builds StepRecord with tuple.__new__ (no NamedTuple __new__): the record must
+    still have every field, in order, equal to the keyword-built one, and u is record.u."""
+    from pcbf_rt.record import StepRecord
+
+    sc = acc.SCENARIOS["stopped_leader"]
+    flt = SafetyFilter(acc.make_problem(sc.leader), dt=0.01)
+    u = flt(np.array(sc.x0), np.array([1.0]), 0.0)
+    rec = flt.last
+    assert type(rec) is StepRecord and len(rec) == len(StepRecord._fields)
+    assert rec == StepRecord(**rec._asdict())
+    assert np.array_equal(u, rec.u) and np.shares_memory(u, rec.data)
+    assert isinstance(rec.iterations, int) and isinstance(rec.error, str)
