@@ -1,8 +1,8 @@
 """Checks of the filter call's arguments (t, x, u_ref): shape, type and finiteness.
 
-The filter inlines the common case (a float t, float64 vectors of the right shape with a
-finite sum) and calls these for everything else; they raise :class:`~pcbf_rt.errors.InputError`
-naming the argument and leave the filter untouched.
+The filter inlines the common case of t (a float in order) and calls these for everything
+else (the vectors' common case is :func:`check_vector`'s first branch); they raise
+:class:`~pcbf_rt.errors.InputError` naming the argument and leave the filter untouched.
 """
 
 from __future__ import annotations
@@ -39,7 +39,8 @@ def check_time(t: Any, t_last: float) -> float:
     return tf
 
 
-def check_vector(value: Any, size: int, argument: str, out: FloatArray) -> list[float]:
+def check_vector(value: Any, size: int, argument: str, out: FloatArray,
+                 out_flat: memoryview[float] | None = None) -> list[float]:
     """Copy ``value`` into ``out`` after checking shape (size,) and finiteness.
 
     Args:
@@ -47,6 +48,9 @@ def check_vector(value: Any, size: int, argument: str, out: FloatArray) -> list[
         size: Required length.
         argument: Name used in the error (``x``, ``u_ref``).
         out: Destination, shape (size,).
+        out_flat: A flat memoryview of ``out``: the common case (a float64 vector of the right
+            shape with a finite sum) is then copied item by item, faster than ``np.copyto``
+            at a filter's sizes.
 
     Returns:
         The values as Python floats.
@@ -56,6 +60,12 @@ def check_vector(value: Any, size: int, argument: str, out: FloatArray) -> list[
     """
     arr: FloatArray | None
     if type(value) is np.ndarray and value.dtype is _F64 and value.shape == (size,):
+        if out_flat is not None:
+            fast: list[float] = value.tolist()
+            if math.isfinite(sum(fast)):
+                for i, v in enumerate(fast):
+                    out_flat[i] = v
+                return fast
         arr = value  # the common case: no conversion
     elif type(value) is float and size == 1:
         arr = None

@@ -28,8 +28,6 @@ from pcbf_rt.problem import Problem
 from pcbf_rt.record import InfeasiblePolicy, RecordSpec, StepRecord, StepStatus
 
 _INF = math.inf
-_F64 = np.dtype(np.float64)
-_ndarray = np.ndarray
 _tuple_new = tuple.__new__
 _clock = time.perf_counter
 _GUARD_HALVINGS = 30
@@ -121,6 +119,7 @@ class SafetyFilter:
         blocks: list[RowBlock] = [InputRows(problem.inputs), self.barrier, self.rho_rows,
                                   *extra]
         self._refining = [b for b in blocks if type(b).refine is not RowBlock.refine]
+        self._has_refining = bool(self._refining)
         self._reporting = [b for b in blocks if b.report_names]
         self.report_names: tuple[str, ...] = tuple(n for b in self._reporting
                                                    for n in b.report_names)
@@ -174,7 +173,7 @@ class SafetyFilter:
         self._uref = np.zeros(problem.n_u)
         self._uref_flat = flat_view(self._uref)
         self._x_flat = flat_view(ctx.x)
-        self._x_shape, self._u_shape = (problem.n_x,), (problem.n_u,)
+        self._n_x, self._n_u = problem.n_x, problem.n_u
         self._t_last = -math.inf
         self._marks: list[int] | None = None
         self.last: StepRecord | None = None
@@ -277,26 +276,8 @@ class SafetyFilter:
             tf = t
         else:
             tf = check_time(t, self._t_last)
-        # float64 vectors of the right shape with a finite sum: copied item by item (faster
-        # than np.copyto at these sizes); anything else goes through check_vector
-        if type(x) is _ndarray and x.dtype is _F64 and x.shape == self._x_shape:
-            xs = x.tolist()
-            if not math.isfinite(sum(xs)):
-                xs = check_vector(x, self.layout.n_x, "x", ctx.x)
-            xf = self._x_flat
-            for i, v in enumerate(xs):
-                xf[i] = v
-        else:
-            xs = check_vector(x, self.layout.n_x, "x", ctx.x)
-        if type(u_ref) is _ndarray and u_ref.dtype is _F64 and u_ref.shape == self._u_shape:
-            us = u_ref.tolist()
-            if not math.isfinite(sum(us)):
-                us = check_vector(u_ref, self.layout.n_u, "u_ref", self._uref)
-            uf = self._uref_flat
-            for i, v in enumerate(us):
-                uf[i] = v
-        else:
-            us = check_vector(u_ref, self.layout.n_u, "u_ref", self._uref)
+        xs = check_vector(x, self._n_x, "x", ctx.x, self._x_flat)
+        us = check_vector(u_ref, self._n_u, "u_ref", self._uref, self._uref_flat)
         ctx.xs = xs
         ctx.ks = self._k.tolist()
         ctx.t = tf
@@ -320,8 +301,8 @@ class SafetyFilter:
 
         backend = self.backend
         t0 = _clock()
-        refining = bool(self._refining)
-        qp_status = backend.solve(verify=not refining)
+        refining = self._has_refining
+        qp_status = backend.solve(not refining)
         iterations = backend.iterations
         solves = 1
         if qp_status is QpStatus.SOLVED and refining:

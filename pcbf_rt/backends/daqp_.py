@@ -105,10 +105,7 @@ class DaqpBackend(Backend):
         # DAQP's own loop over the rows (0.4 µs; the base class's is 1.7 on 9 rows)
         work = self._work
         if self.direct and work is not None:
-            args = work.check_args
-            if args[-1].value != tol:
-                args[-1].value = tol
-            return bool(work.check_fn(*args) == work.m)
+            return work.rows_hold(tol)
         return super()._rows_hold(tol)
 
     def _solve_model_path(self) -> int:

@@ -203,6 +203,7 @@ class DaqpWorkspace:
         self.check_fn = hot.daqp_first_violating
         self.check_args = (_ptr(z), _ptr(A), _ptr(bupper), _ptr(blower), n, m, 0,
                            C.c_double(0.0))
+        self._check_tol = 0.0
         self.m = m
         self.iterations = 0
         self.fval = 0.0
@@ -231,8 +232,8 @@ class DaqpWorkspace:
             tol: Absolute tolerance.
         """
         args = self.check_args
-        if args[-1].value != tol:
-            args[-1].value = tol
+        if tol != self._check_tol:  # the backend's tolerance is fixed: set once
+            args[-1].value = self._check_tol = tol
         return bool(self.check_fn(*args) == self.m)
 
     def close(self) -> None:
