@@ -164,10 +164,12 @@ class SafetyFilter:
         self.fallback = Fallback(self.qp, self.policy, fallback_backend, solver_options)
         self._ctx = ctx = StepContext(self.layout, self.dt)
         self._retract = space.retract
+        self._retract_floats = getattr(space, "retract_floats", None)
         self._k = snap[spec.k]
         self._k[:] = problem.check_k(problem.k0 if k0 is None else k0, "k0")
         ctx.k = self._k  # the step's k is read in place (never written by blocks)
         self._k_next = snap[spec.k_next]
+        self._k_next_flat = flat_view(self._k_next)
         self._dk = np.zeros(space.tangent_dim)
         self._dk_flat = flat_view(self._dk)
         self._uref = np.zeros(problem.n_u)
@@ -361,11 +363,18 @@ class SafetyFilter:
 
         ``kdot`` (a view of the snapshot) is scaled by the returned s in place.
         """
-        dt, dk = self.dt, self._dk_flat
+        dt = self.dt
         kd = kdot.tolist()
-        for i, v in enumerate(kd):
-            dk[i] = v * dt
-        self._retract(self._k, self._dk, self._k_next)
+        rf = self._retract_floats
+        if rf is not None:  # floats all the way (the step's k is ctx.ks)
+            knf = self._k_next_flat
+            for i, v in enumerate(rf(self._ctx.ks, [v * dt for v in kd])):
+                knf[i] = v
+        else:
+            dk = self._dk_flat
+            for i, v in enumerate(kd):
+                dk[i] = v * dt
+            self._retract(self._k, self._dk, self._k_next)
         if not self._check_guard:
             return 1.0
         t_next = t + dt

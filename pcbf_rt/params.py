@@ -3,7 +3,9 @@
 The paper lets k live on a differentiable manifold. The runtime represents k by a point in
 R^dim and k̇ by a tangent vector in R^tangent_dim; the filter integrates with
 ``retract(k, dt·k̇)``. Euclidean space is the trivial case; Lie groups (e.g. SE(2)) become new
-classes implementing the same protocol.
+classes implementing the same protocol. A space may also offer
+``retract_floats(k, dk) -> list[float]``, the same map on Python floats; the filter then takes
+the full step without array round trips (it must return exactly what ``retract`` writes).
 """
 
 from __future__ import annotations
@@ -61,6 +63,10 @@ class Euclidean:
     def retract(self, k: FloatArray, dk: FloatArray, out: FloatArray) -> None:
         """Write ``k + dk`` into ``out`` (see :meth:`ParameterSpace.retract`)."""
         np.add(k, dk, out=out)
+
+    def retract_floats(self, k: list[float], dk: list[float]) -> list[float]:
+        """``k + dk`` on Python floats (the filter's optional fast path; same IEEE sums)."""
+        return [a + b for a, b in zip(k, dk, strict=True)]
 
     def __repr__(self) -> str:
         return f"Euclidean({self.dim})"

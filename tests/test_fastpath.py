@@ -299,3 +299,18 @@ def test_the_filter_builds_complete_step_records() -> None:
     assert rec == StepRecord(**rec._asdict())
     assert np.array_equal(u, rec.u) and np.shares_memory(u, rec.data)
     assert isinstance(rec.iterations, int) and isinstance(rec.error, str)
+
+
+def test_float_retractions_equal_the_array_ones() -> None:
+    """``retract_floats`` (the filter's full-step fast path) returns exactly what ``retract``
+    writes, for the adaptive cruise's retraction and Euclidean space, on 500 random steps."""
+    from pcbf_rt.params import Euclidean
+
+    rng = np.random.default_rng(5)
+    for space in (acc.AccParameters(), Euclidean(6)):
+        for _ in range(500):
+            k = rng.normal(scale=10.0, size=space.dim)
+            dk = rng.normal(scale=0.1, size=space.tangent_dim)
+            out = np.zeros(space.dim)
+            space.retract(k, dk, out)
+            assert space.retract_floats(k.tolist(), dk.tolist()) == out.tolist()

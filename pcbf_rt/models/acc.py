@@ -274,10 +274,13 @@ class AccParameters:
 
     def retract(self, k: FloatArray, dk: FloatArray, out: FloatArray) -> None:
         """Write R(k, dk) into ``out`` (see the module doc)."""
-        p0, v0 = k.tolist()
-        da, db = dk.tolist()
-        out[0] = p0 + da - 0.5 * db * db
-        out[1] = v0 + db
+        out[0], out[1] = self.retract_floats(k.tolist(), dk.tolist())
+
+    def retract_floats(self, k: list[float], dk: list[float]) -> list[float]:
+        """R(k, dk) on Python floats (the filter's fast path)."""
+        p0, v0 = k
+        da, db = dk
+        return [p0 + da - 0.5 * db * db, v0 + db]
 
     def __repr__(self) -> str:
         return "AccParameters()"
