@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from pcbf_rt.constraints._checks import first_bad_row
 from pcbf_rt.constraints.base import (
     INF,
     BoolArray,
@@ -184,7 +185,6 @@ class CompiledQP(QpData):
         self._unchecked = tuple((b.A, b.lo, b.hi) for b in self.fill_blocks
                                 if not b.writes_finite)
         """Row views of the blocks that do not promise finite rows (checked every fill)."""
-        self._check_finite = bool(self._unchecked)
 
     def _attach_fused(self) -> tuple[RowBlock, ...]:
         """Hand each fusing block its fused blocks; return the blocks :meth:`fill` calls."""
@@ -206,25 +206,18 @@ class CompiledQP(QpData):
     def reference_weights(self) -> tuple[list[float] | None, memoryview[float]]:
         """(diag(−2W) as floats, or None if W is not diagonal; a flat view of q).
 
-        With a diagonal W the caller may write q[i] = −2W_ii·u_ref[i] itself (the filter does,
-        saving a call); otherwise :meth:`set_reference` does the product.
+        With a diagonal W the filter writes q[i] = −2W_ii·u_ref[i] itself (saving a call per
+        step); otherwise it calls :meth:`set_reference`.
         """
         return self._neg2w_diag, self._q_flat
 
-    def set_reference(self, u_ref: FloatArray, values: list[float] | None = None) -> None:
-        """Write q = (−2W·u_ref, 0) in place.
+    def set_reference(self, u_ref: FloatArray) -> None:
+        """Write q = (−2W·u_ref, 0) in place (the filter writes the diagonal case itself).
 
         Args:
             u_ref: Reference input, shape (m,).
-            values: ``u_ref`` as Python floats if the caller has them (faster for diagonal W).
         """
-        diag = self._neg2w_diag
-        if diag is None or values is None:
-            np.dot(self._neg2W, u_ref, out=self.q[: self.layout.n_u])
-            return
-        q = self._q_flat
-        for i, (w, u) in enumerate(zip(diag, values, strict=True)):
-            q[i] = w * u
+        np.dot(self._neg2W, u_ref, out=self.q[: self.layout.n_u])
 
     def fill(self, ctx: StepContext) -> None:
         """Refresh every block's rows for the step in ``ctx``.
@@ -249,10 +242,8 @@ class CompiledQP(QpData):
                 self._name_bad_rows()
 
     def _name_bad_rows(self) -> None:
-        bad = ~np.isfinite(self.A).all(axis=1) | np.isnan(self.lo) | np.isnan(self.hi)
-        bad |= (self.lo == INF) | (self.hi == -INF)
-        if bad.any():
-            row = int(np.flatnonzero(bad)[0])
+        row = first_bad_row(self.A, self.lo, self.hi)
+        if row is not None:
             owner = next(s.name for s in self.spans if s.start <= row < s.stop)
             raise ModelError(owner, f"row {row} is not finite (coefficients "
                                     f"{self.A[row].tolist()}, bounds [{self.lo[row]}, "

@@ -297,7 +297,7 @@ class SafetyFilter:
             for i, (w, u) in enumerate(zip(self._q_diag, us, strict=True)):
                 qf[i] = w * u
         else:
-            qp.set_reference(self._uref, us)
+            qp.set_reference(self._uref)
         if marks is not None:
             marks.append(time.perf_counter_ns())
 
@@ -371,31 +371,32 @@ class SafetyFilter:
             for i, v in enumerate(rf(self._ctx.ks, [v * dt for v in kd])):
                 knf[i] = v
         else:
-            dk = self._dk_flat
-            for i, v in enumerate(kd):
-                dk[i] = v * dt
-            self._retract(self._k, self._dk, self._k_next)
-        if not self._check_guard:
-            return 1.0
+            self._retract_scaled(kd, dt)
         t_next = t + dt
+        if not self._check_guard or self._guard_holds(t_next):
+            return 1.0
+        return self._backtrack(kdot, kd, t_next)
+
+    def _retract_scaled(self, kd: list[float], h: float) -> None:
+        """k_next = retract(k, h·k̇) through the arrays (k̇ given as floats)."""
+        dk = self._dk_flat
+        for i, v in enumerate(kd):
+            dk[i] = v * h
+        self._retract(self._k, self._dk, self._k_next)
+
+    def _guard_holds(self, t_next: float) -> bool:
+        """Whether every guarded block's margin at (k_next, t_next) is ≥ −GUARD_TOL."""
         for block in self._guarded:
             if block.guard_margin(self._k_next, t_next) < -GUARD_TOL:
-                return self._backtrack(kdot, kd, t_next)
-        return 1.0
+                return False
+        return True
 
     def _backtrack(self, kdot: FloatArray, kd: list[float], t_next: float) -> float:
         """The guard's halvings after the full step failed (design §5)."""
-        retract, dt, dk = self._retract, self.dt, self._dk_flat
         scale = 0.5
         for _ in range(_GUARD_HALVINGS - 1):
-            h = scale * dt
-            for i, v in enumerate(kd):
-                dk[i] = v * h
-            retract(self._k, self._dk, self._k_next)
-            for block in self._guarded:
-                if block.guard_margin(self._k_next, t_next) < -GUARD_TOL:
-                    break
-            else:
+            self._retract_scaled(kd, scale * self.dt)
+            if self._guard_holds(t_next):
                 kdot *= scale
                 return scale
             scale *= 0.5

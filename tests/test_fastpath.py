@@ -267,7 +267,7 @@ def test_fused_acc_rows_skip_the_compiler_check_but_still_name_a_bad_signal(bad:
         return SafetyFilter(problem, dt=0.01)
 
     flt, ref = build(True), build(False)
-    assert not flt.qp._check_finite
+    assert not flt.qp._unchecked  # no block left for the compiler to check
     x = np.array(sc.x0)
     for i in range(120):
         t = i * 0.01
@@ -283,7 +283,7 @@ def test_fused_acc_rows_skip_the_compiler_check_but_still_name_a_bad_signal(bad:
 
     problem = acc.make_problem(sc.leader)
     problem._alpha = lambda h: h + h**3  # a user's non-linear α (no public setter)
-    assert SafetyFilter(problem, dt=0.01).qp._check_finite
+    assert SafetyFilter(problem, dt=0.01).qp._unchecked
 
 
 def test_the_filter_builds_complete_step_records() -> None:

@@ -84,22 +84,40 @@ class DaqpBackend(Backend):
         self._update_args = (None, qp.q, qp.A, None, qp.lo)
 
     def _solve(self) -> QpStatus:
+        flag = self._solve_current()
+        if flag is None:
+            # DAQP 0.11 returns NaN with exit flag 1 when a bound of a row in its working set
+            # has become ±inf since the last solve (e.g. a min-barrier piece switched off):
+            # set it up again from the current data and solve cold (measured on a 2-row QP;
+            # tests/test_fastpath.py)
+            qp = self.qp
+            assert qp is not None
+            self.cold_retries += 1
+            self._new_model(qp)
+            flag = self._solve_current()
+        return QpStatus.ERROR if flag is None else _STATUS.get(flag, QpStatus.ERROR)
+
+    def _solve_current(self) -> int | None:
+        """Update and solve the current model; DAQP's exit flag, or None if fval is NaN."""
         if self.direct:
             work = self._work
             assert work is not None
-            # DaqpWorkspace.solve inlined: two ctypes calls on prebuilt arguments
-            flag = work.update_fn(*work.update_args)
-            if flag >= 0:
-                work.solve_fn(*work.solve_args)
-                res = work.res
-                if res.fval != res.fval:
-                    flag = self._cold_retry()
-                else:
-                    flag = res.exitflag
-                    self.iterations = res.iter
-        else:
-            flag = self._solve_model_path()
-        return _STATUS.get(flag, QpStatus.ERROR)
+            flag = work.solve()  # the solution lands in self.z
+            if work.fval != work.fval:
+                return None
+            self.iterations = work.iterations
+            return flag
+        # The model keeps pointers to qp's own buffers (setup copies nothing that is already
+        # contiguous float64), so one bounds argument refreshes both sides (update mask bit
+        # 8); positional arguments skip keyword parsing (0.3 µs of 1.3 measured).
+        self._update(*self._update_args)
+        x, fval, flag, info = self._solve_model()
+        if fval != fval:
+            return None
+        self.iterations = int(info["iterations"])
+        if int(flag) > 0:
+            self.z[:] = x
+        return int(flag)
 
     def _rows_hold(self, tol: float) -> bool:
         # DAQP's own loop over the rows (0.4 µs; the base class's is 1.7 on 9 rows)
@@ -107,42 +125,6 @@ class DaqpBackend(Backend):
         if self.direct and work is not None:
             return work.rows_hold(tol)
         return super()._rows_hold(tol)
-
-    def _solve_model_path(self) -> int:
-        # The model keeps pointers to qp's own buffers (setup copies nothing that is already
-        # contiguous float64), so one bounds argument refreshes both sides (update mask bit
-        # 8); positional arguments skip keyword parsing (0.3 µs of 1.3 measured).
-        self._update(*self._update_args)
-        x, fval, flag, info = self._solve_model()
-        if fval != fval:
-            return self._cold_retry()
-        self.iterations = int(info["iterations"])
-        if int(flag) > 0:
-            self.z[:] = x
-        return int(flag)
-
-    def _cold_retry(self) -> int:
-        """Set DAQP up again from the current data and solve once more.
-
-        DAQP 0.11 returns NaN with exit flag 1 when a bound of a row in its working set has
-        become ±inf since the last solve (e.g. a min-barrier piece switched off): start cold
-        (measured on a 2-row QP; tests/test_fastpath.py).
-        """
-        qp = self.qp
-        assert qp is not None
-        self.cold_retries += 1
-        self._new_model(qp)
-        if self.direct:
-            work = self._work
-            assert work is not None
-            flag = work.solve()
-            self.iterations = work.iterations
-            return flag if work.fval == work.fval else -2
-        x, fval, flag, info = self._solve_model()
-        self.iterations = int(info["iterations"])
-        if int(flag) > 0:
-            self.z[:] = x
-        return int(flag) if fval == fval else -2
 
     def reset_warm_start(self) -> None:
         """Rebuild the model so no working set carries over."""

@@ -193,8 +193,7 @@ class DaqpWorkspace:
             s.time_limit = time_limit
         # as daqp.Model.update: after a structural update the working set is DAQP's own
         qp.sense = work.sense
-        # the hot path's calls and their prebuilt arguments (public: the DAQP backend inlines
-        # solve and rows_hold to save two Python frames per solve)
+        # the hot path's calls and their prebuilt arguments
         self.res = Result(_ptr(z), _ptr(self._lam), 0.0, 0.0, 0, 0, 0, 0.0, 0.0)
         self.update_fn, self.solve_fn = hot.daqp_update_ldp, hot.daqp_solve
         self.update_args = (UPDATE_M | UPDATE_v | UPDATE_d | UPDATE_sense, C.byref(work),

@@ -86,3 +86,19 @@ def all_finite(arr: FloatArray) -> bool:
     if math.isfinite(float(np.vdot(arr, arr))):
         return True
     return bool(np.isfinite(arr).all())
+
+
+def first_bad_row(A: FloatArray, lo: FloatArray, hi: FloatArray) -> int | None:
+    """Index of the first row no solver may see, or None.
+
+    That is a row with a non-finite coefficient, a NaN bound, a lower bound +inf or an upper
+    bound −inf.
+
+    Args:
+        A: Rows, shape (n, n_z).
+        lo: Lower bounds, shape (n,).
+        hi: Upper bounds, shape (n,).
+    """
+    bad = ~np.isfinite(A).all(axis=1) | np.isnan(lo) | np.isnan(hi)
+    bad |= (lo == math.inf) | (hi == -math.inf)
+    return int(np.flatnonzero(bad)[0]) if bad.any() else None

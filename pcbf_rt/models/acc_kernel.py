@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from pcbf_rt.classk import ClassKFunction, Linear
+from pcbf_rt.constraints._checks import first_bad_row
 from pcbf_rt.constraints.barrier import MinBarrier
 from pcbf_rt.constraints.base import (
     INF,
@@ -206,11 +207,8 @@ class AccKernel(RowBlock):
         for block in blocks:
             block.fill(ctx)
         for block in blocks:  # the compiler relies on writes_finite: check what they wrote
-            lo, hi = block.lo, block.hi
-            bad = ~np.isfinite(block.A).all(axis=1) | np.isnan(lo) | np.isnan(hi)
-            bad |= (lo == INF) | (hi == _NINF)
-            if bad.any():
-                row = int(np.flatnonzero(bad)[0])
+            row = first_bad_row(block.A, block.lo, block.hi)
+            if row is not None:
                 raise ModelError(block.name, f"row {row} is not finite (coefficients "
                                              f"{block.A[row].tolist()}, bounds "
                                              f"[{block.lo[row]}, {block.hi[row]}])")
