@@ -45,6 +45,9 @@ class BarrierPiece(ABC):
         sampled_margin: Sampled-data margin c_j in [1/s²] for the default row (see module doc).
         uses_dynamics: Whether the piece's rows read f(x), g(x) (the default row does; a
             piece with exact one-step rows may not need them).
+        writes_finite: Whether :meth:`fill_rows` writes only finite coefficients and bounds
+            that are not NaN, or raises :class:`~pcbf_rt.errors.ModelError` itself (the
+            block's :attr:`RowBlock.writes_finite` when every piece promises it).
     """
 
     name: str
@@ -52,6 +55,7 @@ class BarrierPiece(ABC):
     activity_margin: float = INF
     sampled_margin: float = 0.0
     uses_dynamics: bool = True
+    writes_finite: bool = False
 
     @abstractmethod
     def value(self, x: FloatArray, k: FloatArray, t: float) -> float:
@@ -199,6 +203,7 @@ class MinBarrier(RowBlock):
         self._values_f, self._imposed_f = flat_view(self.values), flat_view(self.imposed)
         self.h = INF
         self.uses_dynamics = any(p.uses_dynamics for p in pieces)
+        self.writes_finite = all(p.writes_finite for p in pieces)
         self._offsets = np.cumsum([0, *[p.n_rows for p in pieces]]).tolist()
         self._margins = [p.activity_margin for p in pieces]
         self._index = {id(p): j for j, p in enumerate(pieces)}

@@ -46,7 +46,7 @@ from pcbf_rt.constraints.base import (
     StepContext,
     flat_view,
 )
-from pcbf_rt.constraints.lmi_small import eig2
+from pcbf_rt.constraints.lmi_small import eig2, lam_min2
 from pcbf_rt.constraints.matrix_constraint import LmiConstraint, MatrixConstraint, sym_eig
 from pcbf_rt.errors import ModelError, ProblemError
 
@@ -197,6 +197,8 @@ class LmiRows(RowBlock):
         self._dRtv = self._data[C * (n_kd + 1):]
         self._rhs = np.zeros(C)
         """−γ_R vec(R) − vec(∂R/∂t): row j of the block is Z_j·(∂vec R/∂k) k̇ ≥ Z_j·rhs."""
+        self._rhs_l: list[float] = []
+        """``_rhs`` as floats (when some LMI is 2×2) for the bounds of refinement cuts."""
         self._Mv = np.zeros(C)
         self._Z = np.zeros((self.n_rows, C))
         self._Zf = flat_view(self._Z)
@@ -284,6 +286,8 @@ class LmiRows(RowBlock):
         np.matmul(self._Z, self._DR, out=self._Ak)
         np.matmul(self._Z, rhs, out=self.lo)
         self.lo += self._pen
+        if self._any_small:
+            self._rhs_l = rhs.tolist()
 
     def _name_bad(self) -> None:
         """Raise ModelError naming the first LMI whose R, ∂R/∂k or ∂R/∂t is not finite."""
@@ -303,17 +307,13 @@ class LmiRows(RowBlock):
         M -= self._rhs
         return M.tolist() if self._any_small else []
 
-    def _lam_min(self, s: _State, Ml: list[float]) -> tuple[float, tuple[float, float]]:
-        """λ_min of LMI s's M (from :meth:`_rates`) and, for 2×2, its eigenvector.
-
-        For r > 2 the eigenvector is left in ``s.VM[:, 0]``.
-        """
+    def _lam_min(self, s: _State, Ml: list[float]) -> float:
+        """λ_min of LMI s's M (from :meth:`_rates`); for r > 2 its eigenvector is in s.VM[:, 0]."""
         if s.small:
             o = s.off
-            lam, _, cs, sn = eig2((Ml[o], Ml[o + 1], Ml[o + 3]))
-            return lam, (-sn, cs)
+            return lam_min2((Ml[o], Ml[o + 1], Ml[o + 3]))
         sym_eig(self._Mv[s.off:s.off + s.rr].reshape(s.r, s.r), s.wM, s.VM)
-        return float(s.wM[0]), (0.0, 0.0)
+        return float(s.wM[0])
 
     def _slot(self, s: _State) -> int:
         """Refinement slot for a new cut: a free one, else the kept cut slackest at M.
@@ -329,7 +329,7 @@ class LmiRows(RowBlock):
         first = s.row0 + s.r
         cs = slice(s.off, s.off + s.rr)
         np.matmul(self._Z[first:first + s.n_refine, cs], self._Mv[cs], out=s.slack)
-        return int(np.argmax(s.slack))
+        return int(s.slack.argmax())
 
     def refine(self, ctx: StepContext) -> bool:
         """Add the cut of λ_min(Ṙ(k̇*) + γ_R R) for every LMI where it is < −tol."""
@@ -340,23 +340,27 @@ class LmiRows(RowBlock):
         for s in self._states:
             if s.used >= s.n_refine:
                 continue
-            lam, (x, y) = self._lam_min(s, Ml)
+            lam = self._lam_min(s, Ml)
             s.lam_at = (kd, lam)
             if lam >= -self.tol:
                 continue
             row = s.row0 + s.r + self._slot(s)
             z_row, a_row = self._row_views[row]
-            if s.small:
-                xy = x * y
-                i = row * self._C + s.off
+            if s.small:  # the eigenvector ζ = (−sin θ, cos θ) of λ_min, written on floats
+                o = s.off
+                _, _, cs, sn = eig2((Ml[o], Ml[o + 1], Ml[o + 3]))
+                xx, xy, yy = sn * sn, -sn * cs, cs * cs
+                i = row * self._C + o
                 Zf = self._Zf
-                Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = x * x, xy, xy, y * y
+                Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = xx, xy, xy, yy
+                rl = self._rhs_l
+                self._lof[row] = xx * rl[o] + xy * rl[o + 1] + xy * rl[o + 2] + yy * rl[o + 3]
             else:
                 zeta = s.VM[:, 0]
                 np.multiply(zeta[:, None], zeta[None, :], out=s.ZZ)
                 z_row[s.off:s.off + s.rr] = s.ZZ.reshape(-1)
+                self._lof[row] = float(np.dot(z_row, self._rhs))
             np.matmul(z_row, self._DR, out=a_row)
-            self._lof[row] = float(np.dot(z_row, self._rhs))
             self._pen_f[row] = 0.0
             s.used += 1
             changed = True
@@ -370,7 +374,11 @@ class LmiRows(RowBlock):
         Ml: list[float] | None = None
         i = 0
         for s in self._states:
-            out[i:i + s.r] = s.eig
+            if s.small:
+                ef = s.eig_f
+                out[i], out[i + 1] = ef[0], ef[1]
+            else:
+                out[i:i + s.r] = s.eig
             i += s.r
             if kdot is None:
                 out[i] = math.nan
@@ -379,7 +387,7 @@ class LmiRows(RowBlock):
                 if at != kd:
                     if Ml is None:
                         Ml = self._rates(kdot)
-                    lam = self._lam_min(s, Ml)[0]
+                    lam = self._lam_min(s, Ml)
                 out[i] = lam
             out[i + 1] = s.used
             i += 2
@@ -402,12 +410,12 @@ class LmiRows(RowBlock):
             if s.value2:  # floats all the way (the §4.2 LMIs)
                 if kl is None:
                     kl = k.tolist()
-                lam = eig2(s.c.value2(kl, t))[0]
+                lam = lam_min2(s.c.value2(kl, t))
             else:
                 s.c.value(k, t, s.guard_R)
                 if s.r == 2:
                     (a, b), (_, d) = s.guard_R.tolist()
-                    lam = eig2((a, b, d))[0]
+                    lam = lam_min2((a, b, d))
                 else:
                     sym_eig(s.guard_R, s.wM, s.VM)
                     lam = float(s.wM[0])

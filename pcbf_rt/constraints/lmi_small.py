@@ -29,3 +29,9 @@ def eig2(m: Sym2) -> tuple[float, float, float, float]:
     rad = math.hypot(half, b)
     theta = 0.5 * math.atan2(b, half)
     return mean - rad, mean + rad, math.cos(theta), math.sin(theta)
+
+
+def lam_min2(m: Sym2) -> float:
+    """λ_min of a symmetric 2×2 matrix (m11, m12, m22): :func:`eig2`'s first value, no angle."""
+    a, b, d = m
+    return 0.5 * (a + d) - math.hypot(0.5 * (a - d), b)

@@ -54,7 +54,7 @@ from pcbf_rt.constraints.barrier import BarrierPiece, MinBarrier
 from pcbf_rt.constraints.base import INF, BoolArray, FloatArray, Layout, RowBlock, StepContext
 from pcbf_rt.constraints.inputs import InputPolytope
 from pcbf_rt.constraints.lmi import DEFAULT_N_REFINE, LmiRows, MatrixConstraint
-from pcbf_rt.errors import ProblemError
+from pcbf_rt.errors import ModelError, ProblemError
 from pcbf_rt.matrix import MatrixPacking
 from pcbf_rt.problem import Problem
 from pcbf_rt.signals import Signal, SinusoidSum
@@ -199,6 +199,8 @@ class EllipseBarrier(BarrierPiece):
         self.rate_limit = rate_limit
         self.sampled = sampled
         self.uses_dynamics = not sampled
+        self.writes_finite = sampled
+        """The sampled-data row checks its own numbers (fill_rows raises ModelError)."""
 
     def value(self, x: FloatArray, k: FloatArray, t: float) -> float:
         """Return h(x, k) = b − ½xᵀPx."""
@@ -233,17 +235,20 @@ class EllipseBarrier(BarrierPiece):
         aPf = p1 * a0 * f0 + p2 * (a0 * f1 + a1 * f0) + p3 * a1 * f1
         fPf = p1 * f0 * f0 + 2.0 * p2 * f0 * f1 + p3 * f1 * f1
         uu = ua * ua
-        row = A[0]
-        row[0] = -aPf / dt
-        row[1] = 1.0
+        c_u = -aPf / dt
         # −½(aᵀE_l a + ū² fᵀE_l f) for l = P11, P12, P22
-        row[2] = -0.5 * (a0 * a0 + uu * f0 * f0)
-        row[3] = -(a0 * a1 + uu * f0 * f1)
-        row[4] = -0.5 * (a1 * a1 + uu * f1 * f1)
+        c1 = -0.5 * (a0 * a0 + uu * f0 * f0)
+        c2 = -(a0 * a1 + uu * f0 * f1)
+        c3 = -0.5 * (a1 * a1 + uu * f1 * f1)
         # reserve for −dt·u·aᵀṖf with |u| ≤ ū, |Ṗ_l| ≤ κ: ū κ Σ_l |aᵀE_l f|
         w1 = abs(a0 * f0) + abs(a0 * f1 + a1 * f0) + abs(a1 * f1)
-        lo[0] = (h - b - dt * a_h + 0.5 * aPa + 0.5 * uu * fPf) / dt + ua * kappa * w1
-        hi[0] = INF
+        lo0 = (h - b - dt * a_h + 0.5 * aPa + 0.5 * uu * fPf) / dt + ua * kappa * w1
+        if not math.isfinite(lo0 + c_u + c1 + c2 + c3):  # overflow, or a user α(h)
+            raise ModelError(self.name, f"sampled-data row not finite or overflowing (coefficients "
+                             f"{[c_u, 1.0, c1, c2, c3]}, lower bound {lo0})")
+        row = A[0]
+        row[0], row[1], row[2], row[3], row[4] = c_u, 1.0, c1, c2, c3
+        lo[0] = lo0
 
 
 class RateLimit(RowBlock):
