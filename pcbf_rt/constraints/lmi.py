@@ -26,13 +26,14 @@ the cone. Backtracking is a last resort: it also shrinks the barrier's k-terms, 
 
 Hot path: every buffer is preallocated at compile time and each LMI's rows come from two
 matrix products with its direction matrix (:class:`_State`); 2×2 eigen-decompositions are done
-in closed form on floats (:func:`pcbf_rt.constraints.lmi_small.eig2`), larger ones with
+in closed form on floats (:func:`pcbf_rt.constraints.lmi_small.proj2`), larger ones with
 ``numpy.linalg.eigh``.
 """
 
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Sequence
 
 import numpy as np
@@ -46,7 +47,7 @@ from pcbf_rt.constraints.base import (
     StepContext,
     flat_view,
 )
-from pcbf_rt.constraints.lmi_small import eig2, lam_min2
+from pcbf_rt.constraints.lmi_small import lam_min2, proj2
 from pcbf_rt.constraints.matrix_constraint import LmiConstraint, MatrixConstraint, sym_eig
 from pcbf_rt.errors import ModelError, ProblemError
 
@@ -58,6 +59,9 @@ DEFAULT_N_REFINE = 10
 DEFAULT_TOL = 1e-6
 """Refinement stops once λ_min(Ṙ(k̇*) + γ_R R) ≥ −tol; tighter (1e-8) made DAQP cycle on the
 nearly parallel last cuts (docs/lmi.md)."""
+
+
+_NO_PACK = struct.Struct("")
 
 
 class _State:
@@ -89,9 +93,16 @@ class _State:
         self.slack = np.zeros(n_refine)
         self.guard_R = np.zeros((r, r))
         self.small = r == 2
-        """Closed-form 2×2 eigen-decompositions on floats (``lmi_small.eig2``)."""
+        """Closed-form 2×2 eigen-decompositions on floats (``lmi_small.proj2``)."""
         self.value2 = r == 2 and type(c).value2 is not MatrixConstraint.value2
         """The guard reads R through ``c.value2`` (floats)."""
+        self.floats = (r == 2 and not c.time_varying
+                       and type(c).evaluate2 is not MatrixConstraint.evaluate2)
+        """Fill reads R and ∂R/∂k through ``c.evaluate2`` (floats)."""
+        self.eig_rows_at = 0
+        """Byte offset of the LMI's first eigen-cut entry in the block's Z."""
+        self.pack_eig = _NO_PACK
+        """Writes both eigen-cut rows of Z (2×2 LMIs; set by LmiRows.pattern)."""
         self.used = 0
         """Refinement cuts added in the current step (the report's ``rounds``)."""
         self.filled = 0
@@ -174,6 +185,7 @@ class LmiRows(RowBlock):
         mask = np.zeros((self.n_rows, layout.n_z), dtype=bool)
         self._states = []
         row = off = 0
+        C_all = sum(c.size * c.size for c in self.constraints)
         for c in self.constraints:
             c.set_dims(n_kd)
             cols = range(n_kd) if c.depends_on is None else c.depends_on
@@ -183,25 +195,35 @@ class LmiRows(RowBlock):
                                        f"[0, {n_kd})")
             s = _State(c, self.n_refine, row, off)
             s.cols = tuple(cols)
+            s.eig_rows_at = 8 * (row * C_all + off)
+            if s.r == 2:
+                s.pack_eig = struct.Struct(f"4d{8 * (C_all - 4)}x4d")
             mask[row:row + s.r + self.n_refine, [m + l for l in cols]] = True
             self._states.append(s)
             row += s.r + self.n_refine
             off += s.rr
-        # stacked: [vec R_i ...], ∂/∂k as (C, n_kd), [vec ∂R_i/∂t ...] in one buffer (one dot
-        # product checks every number the LMIs returned)
+        # stacked: [vec R_i ...], ∂/∂k as (C, n_kd), rhs, [vec ∂R_i/∂t ...] in one buffer (one
+        # dot product checks what evaluate wrote; the float path writes all but ∂R/∂t at once)
         C = off
         self._C = C
-        self._data = np.zeros(C * (n_kd + 2))
+        self._data = np.zeros(C * (n_kd + 3))
         self._Rv = self._data[:C]
         self._DR = self._data[C:C * (n_kd + 1)].reshape(C, n_kd)
-        self._dRtv = self._data[C * (n_kd + 1):]
-        self._rhs = np.zeros(C)
+        self._rhs = self._data[C * (n_kd + 1):C * (n_kd + 2)]
         """−γ_R vec(R) − vec(∂R/∂t): row j of the block is Z_j·(∂vec R/∂k) k̇ ≥ Z_j·rhs."""
+        self._dRtv = self._data[C * (n_kd + 2):]
+        self._n2 = 3 + 3 * n_kd
+        # the float path writes through precompiled structs into the buffers' bytes (one call
+        # for all of R, ∂R/∂k and rhs, one per LMI for its two eigen-cut rows of Z; 0.7 µs
+        # against 1.8 for a NumPy slice assignment from a list, measured for 96 numbers)
+        self._data_bytes = self._data.data.cast("B")
+        self._pack_data = struct.Struct(f"{C * (n_kd + 2)}d")
         self._rhs_l: list[float] = []
         """``_rhs`` as floats (when some LMI is 2×2) for the bounds of refinement cuts."""
         self._Mv = np.zeros(C)
         self._Z = np.zeros((self.n_rows, C))
         self._Zf = flat_view(self._Z)
+        self._Z_bytes = self._Z.data.cast("B")
         self._pen = np.zeros(self.n_rows)
         """0 on rows holding a cut, −∞ on refinement slots never used (added to lo)."""
         for s in self._states:
@@ -212,8 +234,12 @@ class LmiRows(RowBlock):
             if not np.shares_memory(s.dR, self._DR):  # pragma: no cover - numpy guarantees
                 raise ProblemError("internal: ∂R/∂k view is not a view")
             self._pen[s.row0 + s.r:s.row0 + s.r + s.n_refine] = -INF
+        self._n_free = self.n_refine * len(self._states)
+        """Refinement slots never used (while > 0, fill adds the −∞ of ``_pen`` to lo)."""
         self._time_varying = any(c.time_varying for c in self.constraints)
         self._any_small = any(s.small for s in self._states)
+        self._floats = all(s.floats for s in self._states)
+        """Every LMI is 2×2, time-invariant and offers ``evaluate2``: fill on floats."""
         return mask
 
     def bind(self, A: FloatArray, lo: FloatArray, hi: FloatArray) -> None:
@@ -227,6 +253,7 @@ class LmiRows(RowBlock):
 
     def reset(self) -> None:
         """Drop the kept refinement cuts (their rows return to −∞ with the filter's reset)."""
+        self._n_free = self.n_refine * len(self._states)
         for s in self._states:
             s.used = s.filled = 0
             slots = slice(s.row0 + s.r, s.row0 + s.r + s.n_refine)
@@ -247,8 +274,52 @@ class LmiRows(RowBlock):
         bound this one's, which saves most re-solves. A slot once used never returns to −∞
         (DAQP 0.11 returns NaN when a bound of a row in its working set becomes infinite).
         """
-        k, t = ctx.k, ctx.t
         self._ctx = ctx
+        if self._floats:
+            self._fill_floats(ctx.ks, ctx.t)
+        else:
+            self._fill_arrays(ctx.k, ctx.t)
+        np.matmul(self._Z, self._DR, out=self._Ak)
+        np.matmul(self._Z, self._rhs, out=self.lo)
+        if self._n_free:
+            self.lo += self._pen
+
+    def _fill_floats(self, ks: list[float], t: float) -> None:
+        """R, ∂R/∂k and rhs of every (2×2) LMI from ``evaluate2``, in one write; eigen-cuts."""
+        Zb, g, n2 = self._Z_bytes, self.gamma, self._n2
+        Rs: list[float] = []
+        Ds: list[float] = []
+        for s in self._states:
+            try:
+                v = s.c.evaluate2(ks, t)
+            except ModelError:
+                raise
+            except Exception as exc:  # a user model may raise anything: name the LMI
+                raise ModelError(s.c.name, f"evaluate2 raised {type(exc).__name__}: "
+                                           f"{exc}") from exc
+            if len(v) != n2 or not math.isfinite(sum(v)):
+                raise ModelError(s.c.name, f"evaluate2 must return {n2} finite numbers "
+                                           f"(3 + 3·n_kd), got {v!r}")
+            r11, r12, r22 = v[0], v[1], v[2]
+            Rs += (r11, r12, r12, r22)
+            d12 = v[4::3]
+            Ds += v[3::3]
+            Ds += d12
+            Ds += d12
+            Ds += v[5::3]
+            l0, l1, p, q = proj2(r11, r12, r22)
+            s.eig_f[0], s.eig_f[1] = l0, l1
+            # rows ξ_min, ξ_max of Z (the padding zeroes the other LMIs' columns of these
+            # two rows, which are zero: Z is block-diagonal)
+            s.pack_eig.pack_into(Zb, s.eig_rows_at, 0.5 - p, -q, -q, 0.5 + p,
+                                 0.5 + p, q, q, 0.5 - p)
+            s.used = 0
+            s.lam_at = (None, 0.0)
+        self._rhs_l = rhs = [-g * r for r in Rs]
+        self._pack_data.pack_into(self._data_bytes, 0, *Rs, *Ds, *rhs)
+
+    def _fill_arrays(self, k: FloatArray, t: float) -> None:
+        """R, ∂R/∂k, ∂R/∂t through ``evaluate`` into the buffers; eigen-cuts; rhs."""
         for s in self._states:
             try:
                 s.c.evaluate(k, t, s.R, s.dR, s.dRt)
@@ -265,13 +336,12 @@ class LmiRows(RowBlock):
         for s in self._states:
             if s.small:
                 o = s.off
-                l0, l1, cs, sn = eig2((Rl[o], Rl[o + 1], Rl[o + 3]))
+                l0, l1, p, q = proj2(Rl[o], Rl[o + 1], Rl[o + 3])
                 s.eig_f[0], s.eig_f[1] = l0, l1
-                xy0, xy1 = -sn * cs, cs * sn  # ξ_min = (−s, c), ξ_max = (c, s)
                 i = s.row0 * C + o
-                Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = sn * sn, xy0, xy0, cs * cs
+                Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = 0.5 - p, -q, -q, 0.5 + p
                 i += C
-                Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = cs * cs, xy1, xy1, sn * sn
+                Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = 0.5 + p, q, q, 0.5 - p
             else:
                 sym_eig(s.R, s.eig, s.V)
                 V = s.V
@@ -283,9 +353,6 @@ class LmiRows(RowBlock):
         np.multiply(self._Rv, -self.gamma, out=rhs)
         if self._time_varying:
             rhs -= self._dRtv
-        np.matmul(self._Z, self._DR, out=self._Ak)
-        np.matmul(self._Z, rhs, out=self.lo)
-        self.lo += self._pen
         if self._any_small:
             self._rhs_l = rhs.tolist()
 
@@ -325,6 +392,7 @@ class LmiRows(RowBlock):
         f = s.filled
         if f < s.n_refine:
             s.filled = f + 1
+            self._n_free -= 1
             return f
         first = s.row0 + s.r
         cs = slice(s.off, s.off + s.rr)
@@ -346,10 +414,10 @@ class LmiRows(RowBlock):
                 continue
             row = s.row0 + s.r + self._slot(s)
             z_row, a_row = self._row_views[row]
-            if s.small:  # the eigenvector ζ = (−sin θ, cos θ) of λ_min, written on floats
+            if s.small:  # vec(ζζᵀ) of λ_min's eigenvector ζ, written on floats
                 o = s.off
-                _, _, cs, sn = eig2((Ml[o], Ml[o + 1], Ml[o + 3]))
-                xx, xy, yy = sn * sn, -sn * cs, cs * cs
+                _, _, p, q = proj2(Ml[o], Ml[o + 1], Ml[o + 3])
+                xx, xy, yy = 0.5 - p, -q, 0.5 + p
                 i = row * self._C + o
                 Zf = self._Zf
                 Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = xx, xy, xy, yy

@@ -35,3 +35,21 @@ def lam_min2(m: Sym2) -> float:
     """λ_min of a symmetric 2×2 matrix (m11, m12, m22): :func:`eig2`'s first value, no angle."""
     a, b, d = m
     return 0.5 * (a + d) - math.hypot(0.5 * (a - d), b)
+
+
+def proj2(m11: float, m12: float, m22: float) -> tuple[float, float, float, float]:
+    """Eigenvalues and eigen-projectors of a symmetric 2×2 matrix, without the angle.
+
+    With the eigenvectors of :func:`eig2`, vec(ξ_min ξ_minᵀ) = (½ − p, −q, −q, ½ + p) and
+    vec(ξ_max ξ_maxᵀ) = (½ + p, q, q, ½ − p), where (p, q) = (m11 − m22, 2·m12) / (4·rad) =
+    (cos 2θ, sin 2θ)/2 (the projector (M − λ_min I)/(λ_max − λ_min) written out). A multiple
+    of I (rad = 0) gets eig2's basis, θ = 0.
+
+    Returns:
+        (λ_min, λ_max, p, q).
+    """
+    mean, half = 0.5 * (m11 + m22), 0.5 * (m11 - m22)
+    rad = math.hypot(half, m12)
+    if rad > 0.0:
+        return mean - rad, mean + rad, 0.5 * half / rad, 0.5 * m12 / rad
+    return mean, mean, 0.5, 0.0

@@ -81,6 +81,27 @@ class MatrixConstraint(ABC):
         """
         raise NotImplementedError
 
+    def evaluate2(self, k: list[float], t: float) -> tuple[float, ...]:
+        """Optional float path for r = 2, time-invariant: R and ∂R/∂k on Python floats.
+
+        :class:`~pcbf_rt.constraints.lmi.LmiRows` calls it instead of :meth:`evaluate` when
+        every LMI of the block overrides it (the §4.2 LMIs do), and writes all their numbers
+        with one array assignment. :func:`write2` turns the tuple into :meth:`evaluate`'s
+        arrays, so an implementation can define :meth:`evaluate` through it.
+
+        Args:
+            k: Parameter as floats, length n_k.
+            t: Time in [s].
+
+        Returns:
+            (r11, r12, r22, then ∂r11/∂k_l, ∂r12/∂k_l, ∂r22/∂k_l for l = 0 … n_kd − 1), length
+            3 + 3·n_kd.
+
+        Raises:
+            NotImplementedError: Always, in the base class.
+        """
+        raise NotImplementedError
+
     def value(self, k: FloatArray, t: float, R: FloatArray) -> None:
         """Write R(k, t) into ``R`` (shape (r, r)); the guard calls this on candidate k.
 
@@ -96,6 +117,17 @@ class MatrixConstraint(ABC):
         """Record the tangent dimension and allocate scratch (called at compile time)."""
         self._n_kd = n_kd
         self._scratch = (np.zeros((n_kd, self.size, self.size)), np.zeros((self.size, self.size)))
+
+
+def write2(v: Sequence[float], R: FloatArray, dR: FloatArray) -> None:
+    """Write :meth:`MatrixConstraint.evaluate2`'s tuple into R (2, 2) and ∂R/∂k (n_kd, 2, 2)."""
+    r11, r12, r22 = v[0], v[1], v[2]
+    R[0, 0], R[0, 1], R[1, 0], R[1, 1] = r11, r12, r12, r22
+    d12 = v[4::3]
+    dR[:, 0, 0] = v[3::3]
+    dR[:, 0, 1] = d12
+    dR[:, 1, 0] = d12
+    dR[:, 1, 1] = v[5::3]
 
 
 class LmiConstraint(MatrixConstraint):

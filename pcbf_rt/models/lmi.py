@@ -51,9 +51,10 @@ import scipy.linalg
 
 from pcbf_rt.classk import Linear
 from pcbf_rt.constraints.barrier import BarrierPiece, MinBarrier
-from pcbf_rt.constraints.base import INF, BoolArray, FloatArray, Layout, RowBlock, StepContext
+from pcbf_rt.constraints.base import BoolArray, FloatArray, Layout, RowBlock, StepContext
 from pcbf_rt.constraints.inputs import InputPolytope
 from pcbf_rt.constraints.lmi import DEFAULT_N_REFINE, LmiRows, MatrixConstraint
+from pcbf_rt.constraints.matrix_constraint import write2
 from pcbf_rt.errors import ModelError, ProblemError
 from pcbf_rt.matrix import MatrixPacking
 from pcbf_rt.problem import Problem
@@ -75,12 +76,28 @@ DEFAULT_RATE_LIMIT = 5.0
 
 A = np.array([[0.0, 1.0], [0.0, 0.0]])
 B = np.array([[0.0], [1.0]])
-_EP = PACKING.field("P").basis            # ∂P/∂P_l, shape (3, 2, 2)
-_EP_FLAT = tuple(_EP.reshape(-1).tolist())
-_B_, _P_ = 0, slice(1, 4)
+_R3_DERIVS = (-2.0, 0.0, 0.0,  1.0, 0.0, 0.0,  0.0, 1.0, 0.0,  0.0, 0.0, 1.0,
+              0.0, 0.0, 0.0,  0.0, 0.0, 0.0)
+"""∂R3/∂k_l as (d11, d12, d22) for l = b, P11, P12, P22, K1, K2 (constant)."""
 
 
-class LyapunovLmi(MatrixConstraint):
+class _Float2Lmi(MatrixConstraint):
+    """A 2×2 LMI defined by its float methods ``value2`` and ``evaluate2``."""
+
+    size = 2
+
+    def value(self, k: FloatArray, t: float, R: FloatArray) -> None:
+        """Write R(k) into ``R``."""
+        r11, r12, r22 = self.value2(k.tolist(), t)
+        R[0, 0], R[0, 1], R[1, 0], R[1, 1] = r11, r12, r12, r22
+
+    def evaluate(self, k: FloatArray, t: float, R: FloatArray, dR: FloatArray,
+                 dRt: FloatArray) -> None:
+        """R and ∂R/∂k (:meth:`evaluate2`) into the arrays."""
+        write2(self.evaluate2(k.tolist(), t), R, dR)
+
+
+class LyapunovLmi(_Float2Lmi):
     """R1 = −P(A − BK) − (A − BK)ᵀP (eq. 20): V = ½xᵀPx decreases under u = −Kx.
 
     With P = [[p1, p2], [p2, p3]] and K = [k1, k2], A − BK = [[0, 1], [−k1, −k2]] and
@@ -91,7 +108,6 @@ class LyapunovLmi(MatrixConstraint):
     form (checked against :class:`pcbf_rt.matrix.DualMatrix` and finite differences).
     """
 
-    size = 2
     depends_on = (1, 2, 3, 4, 5)
 
     def __init__(self, name: str = "R1") -> None:
@@ -102,30 +118,24 @@ class LyapunovLmi(MatrixConstraint):
         _, p1, p2, p3, k1, k2 = k
         return 2.0 * p2 * k1, -p1 + p2 * k2 + p3 * k1, 2.0 * (p3 * k2 - p2)
 
-    def value(self, k: FloatArray, t: float, R: FloatArray) -> None:
-        """Write R1(k) into ``R``."""
-        _sym2(R, *self.value2(k.tolist(), t))
-
-    def evaluate(self, k: FloatArray, t: float, R: FloatArray, dR: FloatArray,
-                 dRt: FloatArray) -> None:
+    def evaluate2(self, k: list[float], t: float) -> tuple[float, ...]:
         """R1 and ∂R1/∂k = −(E_l A_cl + A_clᵀE_l) for P, P B F_l + (P B F_l)ᵀ for K."""
-        _, p1, p2, p3, k1, k2 = k.tolist()
-        _sym2(R, 2.0 * p2 * k1, -p1 + p2 * k2 + p3 * k1, 2.0 * (p3 * k2 - p2))
-        dR.flat[:] = (0.0, 0.0, 0.0, 0.0,
-                             0.0, -1.0, -1.0, 0.0,
-                             2.0 * k1, k2, k2, -2.0,
-                             0.0, k1, k1, 2.0 * k2,
-                             2.0 * p2, p3, p3, 0.0,
-                             0.0, p2, p2, 2.0 * p3)
+        _, _, p2, p3, k1, k2 = k
+        return (*self.value2(k, t),
+                0.0, 0.0, 0.0,                      # b
+                0.0, -1.0, 0.0,                     # P11
+                2.0 * k1, k2, -2.0,                 # P12
+                0.0, k1, 2.0 * k2,                  # P22
+                2.0 * p2, p3, 0.0,                  # K1
+                0.0, p2, 2.0 * p3)                  # K2
 
 
-class InputLmi(MatrixConstraint):
+class InputLmi(_Float2Lmi):
     """R2 = P − 2b KᵀK (eq. 22): |Kx| ≤ 1 on D_h(k), so u = −Kx is admissible there.
 
     Cubic in k through 2b·KᵀK: ∂/∂b = −2KᵀK, ∂/∂P_l = E_l, ∂/∂K_l = −2b(KᵀF_l + F_lᵀK).
     """
 
-    size = 2
 
     def __init__(self, name: str = "R2") -> None:
         self.name = name
@@ -135,53 +145,35 @@ class InputLmi(MatrixConstraint):
         b, p1, p2, p3, k1, k2 = k
         return p1 - 2.0 * b * k1 * k1, p2 - 2.0 * b * k1 * k2, p3 - 2.0 * b * k2 * k2
 
-    def value(self, k: FloatArray, t: float, R: FloatArray) -> None:
-        """Write R2(k) into ``R``."""
-        _sym2(R, *self.value2(k.tolist(), t))
-
-    def evaluate(self, k: FloatArray, t: float, R: FloatArray, dR: FloatArray,
-                 dRt: FloatArray) -> None:
+    def evaluate2(self, k: list[float], t: float) -> tuple[float, ...]:
         """R2 and its derivatives (class doc)."""
-        b, p1, p2, p3, k1, k2 = k.tolist()
-        _sym2(R, p1 - 2.0 * b * k1 * k1, p2 - 2.0 * b * k1 * k2, p3 - 2.0 * b * k2 * k2)
-        d12 = -2.0 * k1 * k2
+        b, _, _, _, k1, k2 = k
         e12, f12 = -2.0 * b * k2, -2.0 * b * k1
-        dR.flat[:] = (-2.0 * k1 * k1, d12, d12, -2.0 * k2 * k2,
-                             *_EP_FLAT,
-                             -4.0 * b * k1, e12, e12, 0.0,
-                             0.0, f12, f12, -4.0 * b * k2)
+        return (*self.value2(k, t),
+                -2.0 * k1 * k1, -2.0 * k1 * k2, -2.0 * k2 * k2,   # b
+                1.0, 0.0, 0.0,                                    # P11
+                0.0, 1.0, 0.0,                                    # P12
+                0.0, 0.0, 1.0,                                    # P22
+                -4.0 * b * k1, e12, 0.0,                          # K1
+                0.0, f12, -4.0 * b * k2)                          # K2
 
 
-def _sym2(M: FloatArray, m11: float, m12: float, m22: float) -> None:
-    M[...] = ((m11, m12), (m12, m22))
-
-
-class StateLmi(MatrixConstraint):
+class StateLmi(_Float2Lmi):
     """R3 = P − diag(2b, 0) (eq. 24): D_h(k) ⊆ {|x1| ≤ 1}; affine in k."""
 
-    size = 2
     depends_on = (0, 1, 2, 3)
 
     def __init__(self, name: str = "R3") -> None:
         self.name = name
-        self._dR = np.zeros((6, 2, 2))
-        self._dR[_B_, 0, 0] = -2.0
-        self._dR[_P_] = _EP
 
     def value2(self, k: list[float], t: float) -> tuple[float, float, float]:
         """R3(k) as (r11, r12, r22)."""
         b, p1, p2, p3 = k[:4]
         return p1 - 2.0 * b, p2, p3
 
-    def value(self, k: FloatArray, t: float, R: FloatArray) -> None:
-        """Write R3(k) into ``R``."""
-        _sym2(R, *self.value2(k.tolist(), t))
-
-    def evaluate(self, k: FloatArray, t: float, R: FloatArray, dR: FloatArray,
-                 dRt: FloatArray) -> None:
+    def evaluate2(self, k: list[float], t: float) -> tuple[float, ...]:
         """R3 and its constant derivatives."""
-        self.value(k, t, R)
-        np.copyto(dR, self._dR)
+        return (*self.value2(k, t), *_R3_DERIVS)
 
 
 class EllipseBarrier(BarrierPiece):
