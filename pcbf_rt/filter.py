@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import struct
 import time
 from dataclasses import replace
 from typing import Any
@@ -169,7 +170,9 @@ class SafetyFilter:
         self._k[:] = problem.check_k(problem.k0 if k0 is None else k0, "k0")
         ctx.k = self._k  # the step's k is read in place (never written by blocks)
         self._k_next = snap[spec.k_next]
-        self._k_next_flat = flat_view(self._k_next)
+        self._k_next_bytes = self._k_next.data.cast("B")
+        self._pack_k = struct.Struct(f"{space.dim}d").pack_into
+        """Writes retract_floats' k⁺ into k_next (one call; it raises on a wrong length)."""
         self._dk = np.zeros(space.tangent_dim)
         self._dk_flat = flat_view(self._dk)
         self._uref = np.zeros(problem.n_u)
@@ -367,9 +370,7 @@ class SafetyFilter:
         kd = kdot.tolist()
         rf = self._retract_floats
         if rf is not None:  # floats all the way (the step's k is ctx.ks)
-            knf = self._k_next_flat
-            for i, v in enumerate(rf(self._ctx.ks, [v * dt for v in kd])):
-                knf[i] = v
+            self._pack_k(self._k_next_bytes, 0, *rf(self._ctx.ks, [v * dt for v in kd]))
         else:
             self._retract_scaled(kd, dt)
         t_next = t + dt

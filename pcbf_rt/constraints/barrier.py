@@ -273,12 +273,17 @@ class MinBarrier(RowBlock):
     def fill(self, ctx: StepContext) -> None:
         """Evaluate pieces, decide which are imposed, and fill their rows."""
         vals = self._values(ctx.x, ctx.k, ctx.t)
-        self.h = hmin = min(vals)
-        flags = [v <= hmin + margin for v, margin in zip(vals, self._margins, strict=True)]
         values, imposed = self._values_f, self._imposed_f
-        for j, (v, on) in enumerate(zip(vals, flags, strict=True)):
-            values[j] = v
-            imposed[j] = 1.0 if on else 0.0
+        if len(vals) == 1:  # a single piece is always imposed (its value is the minimum)
+            self.h = h = vals[0]
+            values[0], imposed[0] = h, 1.0
+            flags = [True]
+        else:
+            self.h = hmin = min(vals)
+            flags = [v <= hmin + margin for v, margin in zip(vals, self._margins, strict=True)]
+            for j, (v, on) in enumerate(zip(vals, flags, strict=True)):
+                values[j] = v
+                imposed[j] = 1.0 if on else 0.0
         piece = None
         try:
             for (A, lo, hi), piece, h, on in zip(self._views, self.pieces, vals, flags,

@@ -86,7 +86,10 @@ class _State:
         self.V = np.zeros((r, r))
         self.W3 = np.zeros((r, r, r))
         self.W = self.W3.reshape(r * r, r)
-        self.M = np.zeros((r, r))
+        self.M = np.zeros(r * r)
+        """View of the block's stacked vec M = vec(Ṙ(k̇) + γ_R R) (set by LmiRows.pattern)."""
+        self.Z_slots = np.zeros((n_refine, r * r))
+        """View of Z's refinement-slot rows and this LMI's columns (set by LmiRows.pattern)."""
         self.wM = np.zeros(r)
         self.VM = np.zeros((r, r))
         self.ZZ = np.zeros((r, r))
@@ -234,6 +237,8 @@ class LmiRows(RowBlock):
             if not np.shares_memory(s.dR, self._DR):  # pragma: no cover - numpy guarantees
                 raise ProblemError("internal: ∂R/∂k view is not a view")
             self._pen[s.row0 + s.r:s.row0 + s.r + s.n_refine] = -INF
+            s.Z_slots = self._Z[s.row0 + s.r:s.row0 + s.r + s.n_refine, cs]
+            s.M = self._Mv[cs]
         self._n_free = self.n_refine * len(self._states)
         """Refinement slots never used (while > 0, fill adds the −∞ of ``_pen`` to lo)."""
         self._time_varying = any(c.time_varying for c in self.constraints)
@@ -394,9 +399,7 @@ class LmiRows(RowBlock):
             s.filled = f + 1
             self._n_free -= 1
             return f
-        first = s.row0 + s.r
-        cs = slice(s.off, s.off + s.rr)
-        np.matmul(self._Z[first:first + s.n_refine, cs], self._Mv[cs], out=s.slack)
+        np.matmul(s.Z_slots, s.M, out=s.slack)
         return int(s.slack.argmax())
 
     def refine(self, ctx: StepContext) -> bool:
@@ -408,15 +411,17 @@ class LmiRows(RowBlock):
         for s in self._states:
             if s.used >= s.n_refine:
                 continue
-            lam = self._lam_min(s, Ml)
+            if s.small:
+                o = s.off
+                lam, _, p, q = proj2(Ml[o], Ml[o + 1], Ml[o + 3])
+            else:
+                lam = self._lam_min(s, Ml)
             s.lam_at = (kd, lam)
             if lam >= -self.tol:
                 continue
             row = s.row0 + s.r + self._slot(s)
             z_row, a_row = self._row_views[row]
             if s.small:  # vec(ζζᵀ) of λ_min's eigenvector ζ, written on floats
-                o = s.off
-                _, _, p, q = proj2(Ml[o], Ml[o + 1], Ml[o + 3])
                 xx, xy, yy = 0.5 - p, -q, 0.5 + p
                 i = row * self._C + o
                 Zf = self._Zf
