@@ -332,8 +332,10 @@ class SafetyFilter:
         if qp_status is QpStatus.SOLVED:
             z = backend.z
             status = StepStatus.OPTIMAL
+            z_in_ctx = refining  # the refinement loop copied every solution into ctx.z
         else:
             z, slack, extra, status = self.fallback.solve(tf, qp_status, error)
+            z_in_ctx = False
             iterations += extra
             solves += 1
         solve_time = _clock() - t0
@@ -342,7 +344,8 @@ class SafetyFilter:
             marks.append(time.perf_counter_ns())
 
         if self._reporting:
-            np.copyto(ctx.z, z)
+            if not z_in_ctx:
+                np.copyto(ctx.z, z)
             for block, view in zip(self._reporting, self._report_views, strict=True):
                 block.report(view)
         self._z_view[:] = z

@@ -175,6 +175,7 @@ class LmiRows(RowBlock):
         self._states: list[_State] = []
         self._m = 0
         self._ctx: StepContext | None = None
+        self._report_out: FloatArray | None = None
 
     # ----------------------------------------------------------------- compile
     def pattern(self, layout: Layout) -> BoolArray:
@@ -227,6 +228,8 @@ class LmiRows(RowBlock):
         self._Z = np.zeros((self.n_rows, C))
         self._Zf = flat_view(self._Z)
         self._Z_bytes = self._Z.data.cast("B")
+        self._pack_report = struct.Struct(f"{len(self.report_names)}d")
+        self._report_out, self._report_bytes = None, self._Z_bytes
         self._pen = np.zeros(self.n_rows)
         """0 on rows holding a cut, −∞ on refinement slots never used (added to lo)."""
         for s in self._states:
@@ -445,25 +448,25 @@ class LmiRows(RowBlock):
         kdot = ctx.z[self._m:] if ctx is not None else None
         kd = kdot.tolist() if kdot is not None else []
         Ml: list[float] | None = None
-        i = 0
+        vals: list[float] = []
         for s in self._states:
             if s.small:
                 ef = s.eig_f
-                out[i], out[i + 1] = ef[0], ef[1]
+                vals += (ef[0], ef[1])
             else:
-                out[i:i + s.r] = s.eig
-            i += s.r
+                vals += s.eig.tolist()
             if kdot is None:
-                out[i] = math.nan
+                lam = math.nan
             else:
                 at, lam = s.lam_at  # refine's last evaluation is usually at the final k̇
                 if at != kd:
                     if Ml is None:
                         Ml = self._rates(kdot)
                     lam = self._lam_min(s, Ml)
-                out[i] = lam
-            out[i + 1] = s.used
-            i += 2
+            vals += (lam, s.used)
+        if out is not self._report_out:  # the filter passes the same view at every call
+            self._report_out, self._report_bytes = out, out.data.cast("B")
+        self._pack_report.pack_into(self._report_bytes, 0, *vals)
 
     def guard_margin(self, k: FloatArray, t: float) -> float:
         """Return min_i λ_min(R_i(k, t)) for the sample-exact guard (design §5).
