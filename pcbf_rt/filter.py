@@ -164,6 +164,7 @@ class SafetyFilter:
         self._qp_initial = (qp.A.copy(), qp.lo.copy(), qp.hi.copy(), qp.q.copy())
         self.fallback = Fallback(self.qp, self.policy, fallback_backend, solver_options)
         self._ctx = ctx = StepContext(self.layout, self.dt)
+        self._share_z()
         self._retract = space.retract
         self._retract_floats = getattr(space, "retract_floats", None)
         self._k = snap[spec.k]
@@ -240,7 +241,19 @@ class SafetyFilter:
                                 self._qp_initial, strict=True):
             np.copyto(buf, initial)
         self.backend.reset()
+        self._share_z()
         self.fallback.reset()
+
+    def _share_z(self) -> None:
+        """Let the blocks read the backend's solution buffer as ``ctx.z`` (no copy per solve).
+
+        Only the filter writes ``ctx.z`` otherwise (a fallback answer, before the reports), and
+        a backend overwrites its ``z`` at its next solve. A backend that replaces its buffer
+        breaks the identity, and the filter then copies as before.
+        """
+        z = self.backend.z
+        if isinstance(z, np.ndarray) and z.shape == (self.layout.n_z,) and z.dtype == np.float64:
+            self._ctx.z = z
 
     # --------------------------------------------------------------- checking
     def record_phases(self, marks: list[int] | None) -> None:
@@ -311,7 +324,9 @@ class SafetyFilter:
         iterations = backend.iterations
         solves = 1
         if qp_status is QpStatus.SOLVED and refining:
-            np.copyto(ctx.z, backend.z)
+            if ctx.z is not backend.z:
+                if ctx.z is not backend.z:
+                    np.copyto(ctx.z, backend.z)
             for _ in range(self.max_refine_rounds):
                 changed = False
                 for block in self._refining:
