@@ -102,6 +102,24 @@ class BarrierPiece(ABC):
                  + self.sampled_margin * ctx.dt)
 
 
+    def fill_alone(self, ctx: StepContext, group: MinBarrier, A: FloatArray, lo: FloatArray,
+                   hi: FloatArray) -> float:
+        """Fill this piece's rows as the only piece of its barrier and return h_j.
+
+        The only piece is the minimum, so it is imposed. The default evaluates :meth:`value`
+        (checked finite) and calls :meth:`fill_rows`; a piece may override it to compute its
+        value and row in one pass (the same numbers). Arguments as :meth:`fill_rows`.
+
+        Raises:
+            ModelError: If the value is not finite.
+        """
+        h = float(self.value(ctx.x, ctx.k, ctx.t))
+        if not math.isfinite(h):
+            raise ModelError(self.name, f"value is not finite ({h})")
+        self.fill_rows(ctx, h, True, group, A, lo, hi)
+        return h
+
+
 class SmoothPiece(BarrierPiece):
     """A barrier piece defined by user callables (value and Jacobians).
 
@@ -272,18 +290,24 @@ class MinBarrier(RowBlock):
 
     def fill(self, ctx: StepContext) -> None:
         """Evaluate pieces, decide which are imposed, and fill their rows."""
-        vals = self._values(ctx.x, ctx.k, ctx.t)
         values, imposed = self._values_f, self._imposed_f
-        if len(vals) == 1:  # a single piece is always imposed (its value is the minimum)
-            self.h = h = vals[0]
-            values[0], imposed[0] = h, 1.0
-            flags = [True]
-        else:
-            self.h = hmin = min(vals)
-            flags = [v <= hmin + margin for v, margin in zip(vals, self._margins, strict=True)]
-            for j, (v, on) in enumerate(zip(vals, flags, strict=True)):
-                values[j] = v
-                imposed[j] = 1.0 if on else 0.0
+        if len(self.pieces) == 1:  # the only piece is the minimum, so it is imposed
+            only, (A, lo, hi) = self.pieces[0], self._views[0]
+            try:
+                h = only.fill_alone(ctx, self, A, lo, hi)
+            except PcbfError:
+                raise
+            except Exception as exc:
+                raise ModelError(only.name, f"raised {type(exc).__name__}: {exc}") from exc
+            self.h = values[0] = h
+            imposed[0] = 1.0
+            return
+        vals = self._values(ctx.x, ctx.k, ctx.t)
+        self.h = hmin = min(vals)
+        flags = [v <= hmin + margin for v, margin in zip(vals, self._margins, strict=True)]
+        for j, (v, on) in enumerate(zip(vals, flags, strict=True)):
+            values[j] = v
+            imposed[j] = 1.0 if on else 0.0
         piece = None
         try:
             for (A, lo, hi), piece, h, on in zip(self._views, self.pieces, vals, flags,

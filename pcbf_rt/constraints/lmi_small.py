@@ -51,5 +51,5 @@ def proj2(m11: float, m12: float, m22: float) -> tuple[float, float, float, floa
     mean, half = 0.5 * (m11 + m22), 0.5 * (m11 - m22)
     rad = math.hypot(half, m12)
     if rad > 0.0:
-        return mean - rad, mean + rad, 0.5 * half / rad, 0.5 * m12 / rad
+        return mean - rad, mean + rad, 0.5 * (half / rad), 0.5 * (m12 / rad)
     return mean, mean, 0.5, 0.0

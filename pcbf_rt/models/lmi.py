@@ -176,6 +176,11 @@ class StateLmi(_Float2Lmi):
         return (*self.value2(k, t), *_R3_DERIVS)
 
 
+def _h(x0: float, x1: float, b: float, p1: float, p2: float, p3: float) -> float:
+    """Return h = b − ½xᵀPx (eq. 17) on floats."""
+    return b - 0.5 * (p1 * x0 * x0 + 2.0 * p2 * x0 * x1 + p3 * x1 * x1)
+
+
 class EllipseBarrier(BarrierPiece):
     """h = b − ½xᵀPx (eq. 17) with the sampled-data row of the module doc.
 
@@ -198,7 +203,7 @@ class EllipseBarrier(BarrierPiece):
         """Return h(x, k) = b − ½xᵀPx."""
         x0, x1 = x.tolist()
         b, p1, p2, p3 = k.tolist()[:4]
-        return b - 0.5 * (p1 * x0 * x0 + 2.0 * p2 * x0 * x1 + p3 * x1 * x1)
+        return _h(x0, x1, b, p1, p2, p3)
 
     def grad_x(self, x: FloatArray, k: FloatArray, t: float) -> FloatArray:
         """Return ∂h/∂x = −Px."""
@@ -208,13 +213,30 @@ class EllipseBarrier(BarrierPiece):
         """Return ∂h/∂k = (1, −½x1², −x1x2, −½x2², 0, 0)."""
         return np.array([1.0, -0.5 * x[0] * x[0], -x[0] * x[1], -0.5 * x[1] * x[1], 0.0, 0.0])
 
+    def fill_alone(self, ctx: StepContext, group: MinBarrier, A: FloatArray, lo: FloatArray,
+                   hi: FloatArray) -> float:
+        """Compute h and write the sampled-data row in one pass on floats (its only piece)."""
+        if not self.sampled:
+            return BarrierPiece.fill_alone(self, ctx, group, A, lo, hi)
+        x0, x1 = ctx.xs
+        b, p1, p2, p3 = ctx.ks[:4]
+        h = _h(x0, x1, b, p1, p2, p3)
+        if not math.isfinite(h):
+            raise ModelError(self.name, f"value is not finite ({h})")
+        self._sampled_row(ctx, h, group, A, lo)
+        return h
+
     def fill_rows(self, ctx: StepContext, h: float, imposed: bool, group: MinBarrier,
                   A: FloatArray, lo: FloatArray, hi: FloatArray) -> None:
         """Write the sampled-data row (or the published row when ``sampled`` is False)."""
         if not self.sampled or not imposed:
             BarrierPiece.fill_rows(self, ctx, h, imposed, group, A, lo, hi)
             return
-        # on floats (the hot path); the formulas are those of the class doc
+        self._sampled_row(ctx, h, group, A, lo)
+
+    def _sampled_row(self, ctx: StepContext, h: float, group: MinBarrier, A: FloatArray,
+                     lo: FloatArray) -> None:
+        """The sampled-data row on floats (the hot path; formulas of the class doc)."""
         dt = ctx.dt
         x0, x1 = ctx.xs
         b, p1, p2, p3 = ctx.ks[:4]
