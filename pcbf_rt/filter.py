@@ -142,6 +142,7 @@ class SafetyFilter:
             off += len(b.report_names)
         self.qp = CompiledQP(self.layout, blocks, problem.W, problem.mu, problem.V)
         self._q_diag, self._q_flat = self.qp.reference_weights()
+        self._q_w0 = self._q_diag[0] if self._q_diag is not None and problem.n_u == 1 else None
         live = self.qp.fill_blocks
         self._guarded = [b for b in live if type(b).guard_margin is not RowBlock.guard_margin]
         self._check_guard = False
@@ -308,7 +309,9 @@ class SafetyFilter:
         if marks is not None:
             marks.append(time.perf_counter_ns())
         qp.fill(ctx)
-        if self._q_diag is not None:  # q = −2W·u_ref for diagonal W, item by item
+        if self._q_w0 is not None:  # one input: q[0] = −2W·u_ref
+            self._q_flat[0] = self._q_w0 * us[0]
+        elif self._q_diag is not None:  # q = −2W·u_ref for diagonal W, item by item
             qf = self._q_flat
             for i, (w, u) in enumerate(zip(self._q_diag, us, strict=True)):
                 qf[i] = w * u

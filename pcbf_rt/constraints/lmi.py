@@ -176,6 +176,8 @@ class LmiRows(RowBlock):
         self._m = 0
         self._ctx: StepContext | None = None
         self._report_out: FloatArray | None = None
+        self._z_of_kdot: FloatArray | None = None
+        self._kdot: FloatArray = np.zeros(0)
 
     # ----------------------------------------------------------------- compile
     def pattern(self, layout: Layout) -> BoolArray:
@@ -248,6 +250,8 @@ class LmiRows(RowBlock):
         self._any_small = any(s.small for s in self._states)
         self._floats = all(s.floats for s in self._states)
         """Every LMI is 2×2, time-invariant and offers ``evaluate2``: fill on floats."""
+        self._float_plan = [(s, s.c.evaluate2, s.pack_eig.pack_into, s.eig_rows_at, s.eig_f)
+                            for s in self._states] if self._floats else []
         return mask
 
     def bind(self, A: FloatArray, lo: FloatArray, hi: FloatArray) -> None:
@@ -297,9 +301,9 @@ class LmiRows(RowBlock):
         Zb, g, n2 = self._Z_bytes, self.gamma, self._n2
         Rs: list[float] = []
         Ds: list[float] = []
-        for s in self._states:
+        for s, evaluate2, pack_eig, at, ef in self._float_plan:
             try:
-                v = s.c.evaluate2(ks, t)
+                v = evaluate2(ks, t)
             except ModelError:
                 raise
             except Exception as exc:  # a user model may raise anything: name the LMI
@@ -315,12 +319,10 @@ class LmiRows(RowBlock):
             Ds += d12
             Ds += d12
             Ds += v[5::3]
-            l0, l1, p, q = proj2(r11, r12, r22)
-            s.eig_f[0], s.eig_f[1] = l0, l1
+            ef[0], ef[1], p, q = proj2(r11, r12, r22)
             # rows ξ_min, ξ_max of Z (the padding zeroes the other LMIs' columns of these
             # two rows, which are zero: Z is block-diagonal)
-            s.pack_eig.pack_into(Zb, s.eig_rows_at, 0.5 - p, -q, -q, 0.5 + p,
-                                 0.5 + p, q, q, 0.5 - p)
+            pack_eig(Zb, at, 0.5 - p, -q, -q, 0.5 + p, 0.5 + p, q, q, 0.5 - p)
             s.used = 0
             s.lam_at = (None, 0.0)
         self._rhs_l = rhs = [-g * r for r in Rs]
@@ -371,6 +373,12 @@ class LmiRows(RowBlock):
                     and np.isfinite(s.dRt).all()):
                 raise ModelError(s.c.name, "R, ∂R/∂k or ∂R/∂t is not finite")
 
+    def _kdot_of(self, z: FloatArray) -> FloatArray:
+        """The k̇ part of z = (u, k̇) (a view, kept while the caller passes the same buffer)."""
+        if z is not self._z_of_kdot:
+            self._z_of_kdot, self._kdot = z, z[self._m:]
+        return self._kdot
+
     def _rates(self, kdot: FloatArray) -> list[float]:
         """Stacked vec M = Σ_l ∂vec R/∂k_l k̇_l − rhs = vec(Ṙ(k̇) + γ_R R) (eq. 25) in ``_Mv``.
 
@@ -407,7 +415,7 @@ class LmiRows(RowBlock):
 
     def refine(self, ctx: StepContext) -> bool:
         """Add the cut of λ_min(Ṙ(k̇*) + γ_R R) for every LMI where it is < −tol."""
-        kdot = ctx.z[self._m:]
+        kdot = self._kdot_of(ctx.z)
         kd = kdot.tolist()
         Ml = self._rates(kdot)
         changed = False
@@ -445,7 +453,7 @@ class LmiRows(RowBlock):
     def report(self, out: FloatArray) -> None:
         """Per LMI: eigenvalues of R (ascending), λ_min(Ṙ(k̇) + γ_R R), rounds used."""
         ctx = self._ctx  # the filter reports with ctx.z = the chosen solution
-        kdot = ctx.z[self._m:] if ctx is not None else None
+        kdot = self._kdot_of(ctx.z) if ctx is not None else None
         kd = kdot.tolist() if kdot is not None else []
         Ml: list[float] | None = None
         vals: list[float] = []
