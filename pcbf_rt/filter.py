@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import copy
 import math
-import struct
 import time
 from dataclasses import replace
 from typing import Any
@@ -25,17 +24,15 @@ from pcbf_rt.constraints.inputs import InputRows
 from pcbf_rt.constraints.param import ParamRows
 from pcbf_rt.errors import ProblemError
 from pcbf_rt.fallback import Fallback
+from pcbf_rt.kstep import GUARD_TOL, KStep
 from pcbf_rt.problem import Problem
 from pcbf_rt.record import InfeasiblePolicy, RecordSpec, StepRecord, StepStatus
+
+__all__ = ["GUARD_TOL", "PHASES", "SafetyFilter"]
 
 _INF = math.inf
 _tuple_new = tuple.__new__
 _clock = time.perf_counter
-_GUARD_HALVINGS = 30
-GUARD_TOL = 1e-12
-"""Margins above −GUARD_TOL pass the guard: rounding of ρ = 0 (e.g. d − p0 − ½v0² at a few
-metres, ulp ≈ 1e-15) must not halve a step whose barrier rows counted on the full k̇
-(measured: a start exactly on ρ1 = 0 had its first step halved and h0 fell to −4e-4)."""
 
 
 PHASES = ("checks", "dynamics", "rows", "solver", "guard", "record")
@@ -46,7 +43,7 @@ refinement rounds, fallback); the blocks' reports, the retraction and the sample
 and the record."""
 
 
-class SafetyFilter:
+class SafetyFilter(KStep):
     """PCBF-QP safety filter with a compiled, warm-started QP.
 
     Attributes:
@@ -166,17 +163,9 @@ class SafetyFilter:
         self.fallback = Fallback(self.qp, self.policy, fallback_backend, solver_options)
         self._ctx = ctx = StepContext(self.layout, self.dt)
         self._share_z()
-        self._retract = space.retract
-        self._retract_floats = getattr(space, "retract_floats", None)
-        self._k = snap[spec.k]
+        self._bind_k_step(space, snap[spec.k], snap[spec.k_next])
         self._k[:] = problem.check_k(problem.k0 if k0 is None else k0, "k0")
         ctx.k = self._k  # the step's k is read in place (never written by blocks)
-        self._k_next = snap[spec.k_next]
-        self._k_next_bytes = self._k_next.data.cast("B")
-        self._pack_k = struct.Struct(f"{space.dim}d").pack_into
-        """Writes retract_floats' k⁺ into k_next (one call; it raises on a wrong length)."""
-        self._dk = np.zeros(space.tangent_dim)
-        self._dk_flat = flat_view(self._dk)
         self._uref = np.zeros(problem.n_u)
         self._uref_flat = flat_view(self._uref)
         self._x_flat = flat_view(ctx.x)
@@ -381,47 +370,3 @@ class SafetyFilter:
         if marks is not None:
             marks.append(time.perf_counter_ns())
         return data[self._u_slice]  # record.u
-
-    def _advance_k(self, kdot: FloatArray, t: float) -> float:
-        """k_next = retract(k, s·dt·k̇) with the largest s ∈ {1, ½, ¼, …, 0} keeping ρ ≥ 0.
-
-        ``kdot`` (a view of the snapshot) is scaled by the returned s in place.
-        """
-        dt = self.dt
-        kd = kdot.tolist()
-        rf = self._retract_floats
-        if rf is not None:  # floats all the way (the step's k is ctx.ks)
-            self._pack_k(self._k_next_bytes, 0, *rf(self._ctx.ks, [v * dt for v in kd]))
-        else:
-            self._retract_scaled(kd, dt)
-        t_next = t + dt
-        if not self._check_guard or self._guard_holds(t_next):
-            return 1.0
-        return self._backtrack(kdot, kd, t_next)
-
-    def _retract_scaled(self, kd: list[float], h: float) -> None:
-        """k_next = retract(k, h·k̇) through the arrays (k̇ given as floats)."""
-        dk = self._dk_flat
-        for i, v in enumerate(kd):
-            dk[i] = v * h
-        self._retract(self._k, self._dk, self._k_next)
-
-    def _guard_holds(self, t_next: float) -> bool:
-        """Whether every guarded block's margin at (k_next, t_next) is ≥ −GUARD_TOL."""
-        for block in self._guarded:
-            if block.guard_margin(self._k_next, t_next) < -GUARD_TOL:
-                return False
-        return True
-
-    def _backtrack(self, kdot: FloatArray, kd: list[float], t_next: float) -> float:
-        """The guard's halvings after the full step failed (design §5)."""
-        scale = 0.5
-        for _ in range(_GUARD_HALVINGS - 1):
-            self._retract_scaled(kd, scale * self.dt)
-            if self._guard_holds(t_next):
-                kdot *= scale
-                return scale
-            scale *= 0.5
-        self._k_next[:] = self._k
-        kdot *= 0.0
-        return 0.0

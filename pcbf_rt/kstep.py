@@ -1,0 +1,94 @@
+"""The filter's k-step k⁺ = retract(k, dt·k̇) and its sample-exact guard (design §5).
+
+:class:`KStep` is a part of :class:`pcbf_rt.filter.SafetyFilter`: after the solve the filter
+advances the parameter along the chosen k̇ and, if some block has a guard margin (ρ_i ≥ 0,
+λ_min(R_i) ≥ 0), halves the step until every margin at k⁺ is ≥ −GUARD_TOL, so every parameter
+constraint holds at every sample by construction.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from pcbf_rt.constraints.base import FloatArray, RowBlock, StepContext, flat_view
+
+_GUARD_HALVINGS = 30
+GUARD_TOL = 1e-12
+"""Margins above −GUARD_TOL pass the guard: rounding of ρ = 0 (e.g. d − p0 − ½v0² at a few
+metres, ulp ≈ 1e-15) must not halve a step whose barrier rows counted on the full k̇
+(measured: a start exactly on ρ1 = 0 had its first step halved and h0 fell to −4e-4)."""
+
+
+class KStep:
+    """The k-step and the guard's backtracking (design §5), on the filter's buffers."""
+
+    dt: float
+    _ctx: StepContext
+    _check_guard: bool
+    _guarded: Sequence[RowBlock]
+
+    def _bind_k_step(self, space: Any, k: FloatArray, k_next: FloatArray) -> None:
+        """Keep views of k and k⁺ (the record snapshot's) and the retraction's fast paths.
+
+        Args:
+            space: The problem's parameter space (``retract``, optional ``retract_floats``).
+            k: The current parameter, shape (n_k,).
+            k_next: Where k⁺ is written, shape (n_k,).
+        """
+        self._retract: Callable[[FloatArray, FloatArray, FloatArray], None] = space.retract
+        self._retract_floats: Callable[[list[float], list[float]], list[float]] | None = (
+            getattr(space, "retract_floats", None))
+        self._k, self._k_next = k, k_next
+        self._k_next_bytes = k_next.data.cast("B")
+        self._pack_k = struct.Struct(f"{space.dim}d").pack_into
+        """Writes retract_floats' k⁺ into k_next (one call; it raises on a wrong length)."""
+        self._dk = np.zeros(space.tangent_dim)
+        self._dk_flat = flat_view(self._dk)
+
+    def _advance_k(self, kdot: FloatArray, t: float) -> float:
+        """k_next = retract(k, s·dt·k̇) with the largest s ∈ {1, ½, ¼, …, 0} keeping ρ ≥ 0.
+
+        ``kdot`` (a view of the snapshot) is scaled by the returned s in place.
+        """
+        dt = self.dt
+        kd = kdot.tolist()
+        rf = self._retract_floats
+        if rf is not None:  # floats all the way (the step's k is ctx.ks)
+            self._pack_k(self._k_next_bytes, 0, *rf(self._ctx.ks, [v * dt for v in kd]))
+        else:
+            self._retract_scaled(kd, dt)
+        t_next = t + dt
+        if not self._check_guard or self._guard_holds(t_next):
+            return 1.0
+        return self._backtrack(kdot, kd, t_next)
+
+    def _retract_scaled(self, kd: list[float], h: float) -> None:
+        """k_next = retract(k, h·k̇) through the arrays (k̇ given as floats)."""
+        dk = self._dk_flat
+        for i, v in enumerate(kd):
+            dk[i] = v * h
+        self._retract(self._k, self._dk, self._k_next)
+
+    def _guard_holds(self, t_next: float) -> bool:
+        """Whether every guarded block's margin at (k_next, t_next) is ≥ −GUARD_TOL."""
+        for block in self._guarded:
+            if block.guard_margin(self._k_next, t_next) < -GUARD_TOL:
+                return False
+        return True
+
+    def _backtrack(self, kdot: FloatArray, kd: list[float], t_next: float) -> float:
+        """The guard's halvings after the full step failed (design §5)."""
+        scale = 0.5
+        for _ in range(_GUARD_HALVINGS - 1):
+            self._retract_scaled(kd, scale * self.dt)
+            if self._guard_holds(t_next):
+                kdot *= scale
+                return scale
+            scale *= 0.5
+        self._k_next[:] = self._k
+        kdot *= 0.0
+        return 0.0
