@@ -22,6 +22,7 @@ from pcbf_rt import (
     simulate,
 )
 from pcbf_rt.backends import QpStatus
+from pcbf_rt.backends.base import Backend, make_backend
 from pcbf_rt.filter import GUARD_TOL
 from pcbf_rt.models import acc
 from pcbf_rt.stepper import rk4_step
@@ -239,3 +240,51 @@ def test_two_filters_of_one_problem_do_not_share_rows() -> None:
             ua = a(x, [1.0], i * 0.01)
             b(x + 0.1, [-1.0], i * 0.01)  # interleaved calls on a different state
             assert np.array_equal(ua, alone(x, [1.0], i * 0.01))
+
+
+class _FreshBufferDaqp(Backend):
+    """Real DAQP behind a backend that hands out a new solution array at every solve."""
+
+    def __init__(self) -> None:
+        self.inner = make_backend("daqp")
+        super().__init__(self.inner.options)
+        self.name = "fresh-buffer:daqp"
+
+    def _setup(self, qp) -> None:
+        self.inner.setup(qp)
+
+    def _solve(self) -> QpStatus:
+        status = self.inner.solve(verify=False)
+        self.iterations = self.inner.iterations
+        self.z = self.inner.z.copy()  # a new buffer: ctx.z can no longer share it
+        return status
+
+    def reset_warm_start(self) -> None:
+        self.inner.reset_warm_start()
+
+
+def test_blocks_read_the_solution_whether_or_not_the_backend_keeps_its_buffer() -> None:
+    """The filter lets blocks read the backend's ``z`` as ``ctx.z`` (no copy per refinement
+    round) and copies when a backend replaces its buffer: on the LMI replay (refinement on
+    most steps) both give the same records bit for bit as plain DAQP, before and after
+    ``reset()``."""
+    from pcbf_rt.bench.scenarios import all_scenarios
+
+    sc = all_scenarios()["lmi_double_integrator"]
+    plain = SafetyFilter(sc.problem(), "daqp", dt=sc.dt)
+    fresh = SafetyFilter(sc.problem(), _FreshBufferDaqp(), dt=sc.dt)
+    assert plain._ctx.z is plain.backend.z
+    for _ in range(2):
+        xs = [np.zeros(2), np.zeros(2)]
+        for i, r in enumerate(sc.references()):
+            recs = []
+            for j, flt in enumerate((plain, fresh)):
+                u = flt(xs[j], r, i * sc.dt)
+                xs[j] = sc.plant(xs[j], float(u[0]))
+                recs.append(flt.last)
+            assert np.array_equal(recs[0].data, recs[1].data)
+            assert recs[0].solves == recs[1].solves
+        assert fresh._ctx.z is not fresh.backend.z
+        for flt in (plain, fresh):
+            flt.reset()
+        assert plain._ctx.z is plain.backend.z

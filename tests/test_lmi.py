@@ -14,6 +14,7 @@ import pytest
 import scipy.linalg
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from lmi_rows import rows_after
 
 from pcbf_rt import InputPolytope, Problem, SafetyFilter, SmoothPiece, simulate
 from pcbf_rt.backends.base import QpStatus, make_backend
@@ -324,21 +325,9 @@ def test_triple_integrator_closed_loop_with_three_3x3_lmis(backend: str) -> None
     assert names[:5] == ("R1.eig0", "R1.eig1", "R1.eig2", "R1.lambda_min_exact", "R1.rounds")
 
 
-def _rows_after(block: LmiRows, n_kd: int, kdots: list[np.ndarray], numpy_path: bool):
-    """Rows after a fill and one refine per k̇ (the r = 2 float path or forced NumPy)."""
-    _, _, A, lo, _, ctx = bound_block(block, n_kd)
-    if numpy_path:
-        for s in block._states:
-            s.small = False
-    block.fill(ctx)
-    out = [(A.copy(), lo.copy())]
-    reports = np.zeros(len(block.report_names))
-    for kd in kdots:
-        ctx.z[:] = np.concatenate([[0.0], kd])
-        block.refine(ctx)
-        block.report(reports)
-        out.append((A.copy(), lo.copy(), reports.copy(), block.guard_margin(ctx.k, 0.0)))
-    return out
+def _numpy_path(block: LmiRows) -> None:
+    for s in block._states:
+        s.small = False
 
 
 @pytest.mark.parametrize("seed", range(40))
@@ -356,8 +345,8 @@ def test_2x2_float_path_matches_the_numpy_path(seed: int) -> None:
         dRt = sym(rng, 2) if rng.random() < 0.5 else None
         lmis.append(DataLmi(f"R{j}", G @ G.T, dR, dRt))
     kdots = [rng.normal(scale=3.0, size=n_kd) for _ in range(4)]
-    fast = _rows_after(LmiRows(lmis, 5.0, n_refine=4), n_kd, kdots, numpy_path=False)
-    slow = _rows_after(LmiRows(lmis, 5.0, n_refine=4), n_kd, kdots, numpy_path=True)
+    fast = rows_after(LmiRows(lmis, 5.0, n_refine=4), n_kd, kdots)
+    slow = rows_after(LmiRows(lmis, 5.0, n_refine=4), n_kd, kdots, configure=_numpy_path)
     for a, b in zip(fast, slow, strict=True):
         for x, y in zip(a, b, strict=True):
             x, y = np.asarray(x), np.asarray(y)

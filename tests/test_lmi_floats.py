@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from lmi_rows import rows_after
 
 from pcbf_rt import InputPolytope, Problem, SafetyFilter, SmoothPiece
-from pcbf_rt.constraints.base import Layout, StepContext
 from pcbf_rt.constraints.lmi import LmiRows, MatrixConstraint
 from pcbf_rt.constraints.lmi_small import eig2, lam_min2, proj2
 from pcbf_rt.constraints.matrix_constraint import write2
@@ -55,27 +55,9 @@ def _sym(rng: np.random.Generator) -> np.ndarray:
     return X + X.T
 
 
-def _rows(block: LmiRows, n_kd: int, kdots: list[np.ndarray], floats: bool) -> list:
-    """Rows, bounds, reports and guard margin after a fill and one refine per k̇."""
-    layout = Layout(n_x=1, n_u=1, n_k=n_kd, n_kd=n_kd)
-    mask = block.pattern(layout)
-    A, lo, hi = np.zeros(mask.shape), np.zeros(block.n_rows), np.zeros(block.n_rows)
-    block.bind(A, lo, hi)
+def _array_path(block: LmiRows) -> None:
     assert block._floats  # every constraint offers evaluate2
-    block._floats = floats
-    ctx = StepContext(layout, 0.01)
-    ctx.ks = ctx.k.tolist()
-    out = []
-    reports = np.zeros(len(block.report_names))
-    for _step in range(2):  # the second fill re-evaluates the kept cuts of the first
-        block.fill(ctx)
-        out.append((A.copy(), lo.copy()))
-        for kd in kdots:
-            ctx.z[:] = np.concatenate([[0.0], kd])
-            block.refine(ctx)
-            block.report(reports)
-            out.append((A.copy(), lo.copy(), reports.copy(), block.guard_margin(ctx.k, 0.0)))
-    return out
+    block._floats = False
 
 
 @pytest.mark.parametrize("seed", range(30))
@@ -90,8 +72,8 @@ def test_evaluate2_path_writes_exactly_the_array_path_rows(seed: int) -> None:
         G = rng.normal(size=(2, int(rng.integers(0, 3))))
         lmis.append(Data2(f"R{j}", G @ G.T, np.array([_sym(rng) for _ in range(n_kd)])))
     kdots = [rng.normal(scale=3.0, size=n_kd) for _ in range(5)]
-    fast = _rows(LmiRows(lmis, 5.0, n_refine=3), n_kd, kdots, floats=True)
-    slow = _rows(LmiRows(lmis, 5.0, n_refine=3), n_kd, kdots, floats=False)
+    fast = rows_after(LmiRows(lmis, 5.0, n_refine=3), n_kd, kdots, fills=2)
+    slow = rows_after(LmiRows(lmis, 5.0, n_refine=3), n_kd, kdots, _array_path, fills=2)
     for a, b in zip(fast, slow, strict=True):
         for x, y in zip(a, b, strict=True):
             assert np.array_equal(np.asarray(x), np.asarray(y))
