@@ -171,3 +171,19 @@ def test_sampled_barrier_row_with_a_non_finite_alpha_names_the_piece() -> None:
         flt(np.array([0.001, 0.1]), 0.5, 0.005)
     assert err.value.constraint == "h" and "sampled-data row not finite" in str(err.value)
     assert np.array_equal(flt.k, k) and flt.last is last
+
+
+def test_report_writes_strided_and_float32_outputs_too() -> None:
+    """report() writes through one struct call into the filter's contiguous float64 view; any
+    other output array (strided, float32) gets the same numbers by plain assignment."""
+    rng = np.random.default_rng(5)
+    G = rng.normal(size=(2, 2))
+    block = LmiRows([Data2("R", G @ G.T, np.array([_sym(rng) for _ in range(2)]))], 5.0)
+    rows_after(block, 2, [rng.normal(size=2)])
+    n = len(block.report_names)
+    dense, strided, single = np.zeros(n), np.zeros(2 * n)[::2], np.zeros(n, dtype=np.float32)
+    for out in (dense, strided, single, dense):
+        block.report(out)
+    assert np.array_equal(dense, strided) and np.allclose(dense, single, rtol=1e-6, atol=0)
+    R = G @ G.T  # the reported eigenvalues are R's (rounding of O(1) sums: 1e-12)
+    assert np.allclose(dense[:2], np.linalg.eigvalsh(R), rtol=0, atol=1e-12)

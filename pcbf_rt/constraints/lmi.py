@@ -253,6 +253,9 @@ class LmiRows(LmiLayout):
                     lam = self._lam_min(s, Ml)
             vals += (lam, s.used)
         if out is not self._report_out:  # the filter passes the same view at every call
+            if not (out.flags.c_contiguous and out.dtype == np.float64):
+                out[:] = vals
+                return
             self._report_out, self._report_bytes = out, out.data.cast("B")
         self._pack_report.pack_into(self._report_bytes, 0, *vals)
 
