@@ -157,7 +157,7 @@ def test_repeated_zero_eigenvalue_needs_refinement() -> None:
     smallest eigenvalue the cuts of one basis are not enough). Refinement finds both cuts.
     """
     c = DataLmi("Z", np.zeros((2, 2)), np.array([[[0.0, 1.0], [1.0, 0.0]]]))
-    block = LmiRows([c], 1.0, n_refine=2)
+    block = LmiRows([c], 1.0, n_refine=2, predict=False)
     _, _, A, lo, _, ctx = bound_block(block, 1)
     assert np.all(A[:2] == 0.0) and np.all(lo[:2] == 0.0)        # the plain cuts: 0 ≥ 0
     ctx.z[1] = 3.0
@@ -178,7 +178,9 @@ def test_rows_report_names_pattern_and_guard() -> None:
     c2 = DataLmi("S", R2, np.array([sym(rng, 3) for _ in range(3)]))
     c2.depends_on = (0, 2)
     c2.dR[1] = 0.0
-    block = LmiRows([c1, c2], 5.0, n_refine=3)
+    # a 2×2 LMI gets a predicted cut by default, a larger one does not
+    assert LmiRows([c1, c2], 5.0, n_refine=3).n_rows == (2 + 1 + 3) + (3 + 3)
+    block = LmiRows([c1, c2], 5.0, n_refine=3, predict=False)
     assert block.n_rows == (2 + 3) + (3 + 3)
     assert block.report_names == ("R1.eig0", "R1.eig1", "R1.lambda_min_exact", "R1.rounds",
                                   "S.eig0", "S.eig1", "S.eig2", "S.lambda_min_exact",
@@ -200,7 +202,7 @@ def test_time_varying_lmi_rows_include_dRdt() -> None:
     R = np.diag([1.0, 2.0])
     dRt = np.array([[0.5, 0.1], [0.1, 0.2]])
     c = DataLmi("T", R, np.zeros((1, 2, 2)), dRt)
-    block = LmiRows([c], 2.0, n_refine=0)
+    block = LmiRows([c], 2.0, n_refine=0, predict=False)
     _, _, _, lo, _, _ = bound_block(block, 1)
     assert np.allclose(lo, [-0.5 - 2.0, -0.2 - 4.0])
 
@@ -218,6 +220,8 @@ def test_invalid_settings_and_user_errors() -> None:
         LmiRows([c], 1.0, n_refine=-1)
     with pytest.raises(ProblemError):
         LmiRows([c], 1.0, tol=0.0)
+    with pytest.raises(ProblemError, match="predict"):
+        LmiRows([c], 1.0, predict=1)
     c.depends_on = (3,)
     with pytest.raises(ProblemError):
         bound_block(LmiRows([c], 1.0), 1)
@@ -356,11 +360,12 @@ def test_2x2_float_path_matches_the_numpy_path(seed: int) -> None:
 
 
 def test_kept_refinement_cuts_are_reevaluated_each_step_never_parked() -> None:
-    """Warm cuts: a refinement slot once used holds, at every later step, the exact cut
-    ζᵀ(Σ_l ∂R/∂k_l k̇_l)ζ ≥ −γ_R ζᵀRζ of its direction at that step's k (checked against an
-    independent NumPy evaluation to 1e-12·(1 + |value|), rounding of O(1–10) sums); unused
-    slots stay at −∞; DAQP never needs a cold restart; and the answer kept satisfies the exact
-    condition (λ_min ≥ −tol) wherever the round budget was not exhausted."""
+    """Warm cuts: a refinement slot once used, and the predicted row once written, hold at
+    every later step the exact cut ζᵀ(Σ_l ∂R/∂k_l k̇_l)ζ ≥ −γ_R ζᵀRζ of their direction at that
+    step's k (checked against an independent NumPy evaluation to 1e-12·(1 + |value|),
+    rounding of O(1–10) sums); unused slots stay at −∞; DAQP never needs a cold restart; and
+    the answer kept satisfies the exact condition (λ_min ≥ −tol) wherever the round budget
+    was not exhausted."""
     from pcbf_rt.bench.scenarios import all_scenarios
 
     sc = all_scenarios()["lmi_double_integrator"]
@@ -369,7 +374,7 @@ def test_kept_refinement_cuts_are_reevaluated_each_step_never_parked() -> None:
     assert isinstance(block, LmiRows)
     names = flt.report_names
     x = np.zeros(2)
-    filled_seen = 0
+    filled_seen = predicted = 0
     for i, r in enumerate(sc.references()):
         u = flt(x, r, i * sc.dt)
         rec = flt.last
@@ -380,23 +385,28 @@ def test_kept_refinement_cuts_are_reevaluated_each_step_never_parked() -> None:
                 assert lam >= -block.tol
             f = s.filled
             filled_seen = max(filled_seen, f)
-            first = s.row0 + s.r  # the LMI's refinement slots, in the block's rows
+            first = s.first_slot  # the LMI's refinement slots, in the block's rows
+            assert first == s.pred_row + 1
             assert np.all(block.lo[first + f:first + s.n_refine] == -np.inf)
-            if not f:
+            rows = [s.pred_row] if np.isfinite(block.lo[s.pred_row]) else []
+            predicted += bool(rows)
+            rows += range(first, first + f)
+            if not rows:
                 continue
             R, dR, dRt = np.zeros((2, 2)), np.zeros((6, 2, 2)), np.zeros((2, 2))
             s.c.evaluate(rec.k, rec.t, R, dR, dRt)  # the k the step's rows were built at
-            Z = block._Z[first:first + f, s.off:s.off + 4].reshape(f, 2, 2)
+            Z = block._Z[rows, s.off:s.off + 4].reshape(len(rows), 2, 2)
             assert np.allclose(np.einsum("jaa->j", Z), 1.0)  # unit directions ζ
             coef = np.einsum("jab,lab->jl", Z, dR)
             rhs = -block.gamma * np.einsum("jab,ab->j", Z, R)
-            got_A, got_lo = block.A[first:first + f, 1:], block.lo[first:first + f]
+            got_A, got_lo = block.A[rows, 1:], block.lo[rows]
             assert np.all(np.isfinite(got_lo))
             # a slot refined this step holds the new cut, written from the same formulas
             assert np.all(np.abs(got_A - coef) <= 1e-12 * (1 + np.abs(coef)))
             assert np.all(np.abs(got_lo - rhs) <= 1e-12 * (1 + np.abs(rhs)))
         x = sc.plant(x, float(u[0]))
     assert filled_seen == block.n_refine  # the replay exercises slot replacement too
+    assert predicted >= 3 * (len(sc.references()) - 2)  # every LMI from its second step on
     assert flt.backend.cold_retries == 0
 
 

@@ -1,16 +1,18 @@
 """The LMI example (paper §4.2) written by hand: the cut-QP floor and the user-written SDP.
 
 The same QP :func:`pcbf_rt.models.lmi.make_problem` compiles, with every number computed
-inline in plain Python floats for this one problem. z = (u, ḃ, Ṗ11, Ṗ12, Ṗ22, K̇1, K̇2), 41 rows:
+inline in plain Python floats for this one problem. z = (u, ḃ, Ṗ11, Ṗ12, Ṗ22, K̇1, K̇2), 44 rows:
 
 * row 0: u ∈ [−1, 1];
 * row 1: the sampled-data barrier row of h = b − ½xᵀPx (see ``pcbf_rt.models.lmi``);
-* rows 2–13, 14–25, 26–37: R1 = −P(A − BK) − (A − BK)ᵀP, R2 = P − 2b KᵀK, R3 = P − diag(2b, 0),
-  each with its two eigen-cuts ξᵀ(Σ_l ∂R/∂k_l k̇_l)ξ ≥ −γ_R λ(R) and ten refinement slots: a
-  cut is added while λ_min(Ṙ(k̇*) + γ_R R) < −1e-6 (up to ten re-solves) into a free slot, else
-  over the kept cut slackest at the answer; kept cuts are re-evaluated at each step's k (warm
-  cuts, as ``pcbf_rt.constraints.lmi``) and never parked again;
-* rows 38–40: |Ṗ_l| ≤ κ;
+* rows 2–14, 15–27, 28–40: R1 = −P(A − BK) − (A − BK)ᵀP, R2 = P − 2b KᵀK, R3 = P − diag(2b, 0),
+  each with its two eigen-cuts ξᵀ(Σ_l ∂R/∂k_l k̇_l)ξ ≥ −γ_R λ(R), its predicted cut (the null
+  direction of M = Ṙ(k̇) + γ_R R at the last two answers, its angle advanced by one step, as
+  ``LmiRows._predict``) and ten refinement slots: a cut is added while
+  λ_min(Ṙ(k̇*) + γ_R R) < −1e-6 (up to ten re-solves) into a free slot, else over the kept cut
+  slackest at the answer; kept cuts are re-evaluated at each step's k (warm cuts, as
+  ``pcbf_rt.constraints.lmi``) and never parked again;
+* rows 41–43: |Ṗ_l| ≤ κ;
 
 with ∂R/∂k written out analytically, 2×2 eigen-decompositions in closed form, the Euler step
 k⁺ = k + dt·k̇ and the sample-exact guard on λ_min(R_i(k⁺)). :class:`LmiFloor` solves with one
@@ -33,7 +35,8 @@ from pcbf_rt.constraints.base import FloatArray
 _NINF = -math.inf
 _TOL = 1e-6
 _GUARD_TOL = 1e-12
-_STARTS = (2, 14, 26)
+_STARTS = (2, 15, 28)
+_N_ROWS = 44
 _N_REFINE = 10
 Sym = tuple[float, float, float]
 
@@ -102,9 +105,9 @@ class LmiHand:
     """Inline rows, refinement cuts and guarded k-update of the §4.2 cut QP.
 
     Attributes:
-        A: Rows, shape (41, 7).
-        lo: Lower bounds, shape (41,).
-        hi: Upper bounds, shape (41,).
+        A: Rows, shape (44, 7).
+        lo: Lower bounds, shape (44,).
+        hi: Upper bounds, shape (44,).
         q: Linear cost, shape (7,).
         H: Hessian 2·diag(1, μ, …, μ).
     """
@@ -115,20 +118,25 @@ class LmiHand:
         self.dt, self.gh, self.gR, self.kappa, self.refine = dt, gamma_h, gamma_R, kappa, refine
         self.k0 = [float(v) for v in k0]
         self.H = np.diag([2.0] + [2.0 * mu] * 6)
-        self.A = np.zeros((41, 7))
-        self.lo = np.full(41, _NINF)
-        self.hi = np.full(41, math.inf)
+        self.A = np.zeros((_N_ROWS, 7))
+        self.lo = np.full(_N_ROWS, _NINF)
+        self.hi = np.full(_N_ROWS, math.inf)
         self.A[0, 0], self.lo[0], self.hi[0] = 1.0, -1.0, 1.0
         self.A[1, 1] = 1.0
         for i in range(3):
-            self.A[38 + i, 2 + i] = 1.0
-        self.lo[38:41], self.hi[38:41] = -kappa, kappa
+            self.A[41 + i, 2 + i] = 1.0
+        self.lo[41:44], self.hi[41:44] = -kappa, kappa
         self.q = np.zeros(7)
         self.used = [0, 0, 0]
         # kept refinement cuts (warm cuts, as pcbf_rt.constraints.lmi): per LMI the slots'
         # vec(ζζᵀ), how many are filled, and ∂R/∂k as (6, 4) for re-evaluating them
         self.Z = np.zeros((3, _N_REFINE, 4))
         self.filled = [0, 0, 0]
+        # predicted cuts: (p, q) of λ_min's eigenvector of M at the last two answers, with
+        # vec(ζζᵀ) = (½ − p, −q, −q, ½ + p), and the predicted direction
+        self.pq: list[tuple[float, float] | None] = [None, None, None]
+        self.pq_prev: list[tuple[float, float] | None] = [None, None, None]
+        self.Zp = np.zeros((3, 4))
         self.D = np.zeros((3, 6, 4))
         self.slack = np.zeros(_N_REFINE)
         self.R: tuple[Sym, Sym, Sym] = _lmis(self.k0)
@@ -138,9 +146,10 @@ class LmiHand:
         """Back to k0 with no kept cuts."""
         self.k = list(self.k0)
         self.used, self.filled = [0, 0, 0], [0, 0, 0]
+        self.pq, self.pq_prev = [None, None, None], [None, None, None]
         self.Z[:] = 0.0
-        self.A[2:38] = 0.0
-        self.lo[2:38] = _NINF
+        self.A[2:41] = 0.0
+        self.lo[2:41] = _NINF
 
     def fill(self, x: FloatArray, u_ref: float) -> None:
         """Barrier row, eigen-cuts, parked refinement rows, q."""
@@ -165,15 +174,30 @@ class LmiHand:
             A[start + 1, 1:] = _cut(i, k, c, s)
             lo[start], lo[start + 1] = -g * w0, -g * w1_
             self.used[i] = 0
-            f = self.filled[i]
+            f, pq = self.filled[i], self.pq[i]
+            if not (f or pq is not None):
+                continue
+            D = self.D[i]
+            D.flat[:] = _derivs(i, k)
+            r11, r12, r22 = R[i]
+            rhs = np.array([-g * r11, -g * r12, -g * r12, -g * r22])
+            if pq is not None:  # the predicted cut
+                p, q = pq
+                prev, self.pq_prev[i] = self.pq_prev[i], pq
+                if prev is not None and prev is not pq:  # e_pred = e₁²·ē₀, e = 2(p, q)
+                    a, b, c, d = 2.0 * p, 2.0 * q, 2.0 * prev[0], 2.0 * prev[1]
+                    re, im = a * c + b * d, b * c - a * d
+                    xx, yy = a * re - b * im, a * im + b * re
+                    n = math.hypot(xx, yy)
+                    p, q = 0.5 * (xx / n), 0.5 * (yy / n)
+                zp = self.Zp[i]
+                zp[:] = (0.5 - p, -q, -q, 0.5 + p)
+                A[start + 2, 1:] = zp @ D.T
+                lo[start + 2] = zp @ rhs
             if f:  # re-evaluate the kept cuts at this step's k
-                D = self.D[i]
-                D.flat[:] = _derivs(i, k)
-                r11, r12, r22 = R[i]
                 Z = self.Z[i, :f]
-                A[start + 2:start + 2 + f, 1:] = Z @ D.T
-                lo[start + 2:start + 2 + f] = Z @ np.array([-g * r11, -g * r12, -g * r12,
-                                                            -g * r22])
+                A[start + 3:start + 3 + f, 1:] = Z @ D.T
+                lo[start + 3:start + 3 + f] = Z @ rhs
         self.q[0] = -2.0 * u_ref
 
     def add_cuts(self, z: FloatArray) -> bool:
@@ -187,6 +211,7 @@ class LmiHand:
                 continue
             m11, m12, m22 = _rate(i, k, kd, g, R[i])
             w0, _, c, s, _ = _eig(m11, m12, m22)
+            self.pq[i] = (0.5 - s * s, s * c)  # ζ = (−s, c): the predicted cut's source
             if w0 >= -_TOL:
                 continue
             z1, z2 = -s, c
@@ -199,7 +224,7 @@ class LmiHand:
                 slot = int(np.argmax(self.slack))
             z12 = z1 * z2
             self.Z[i, slot] = (z1 * z1, z12, z12, z2 * z2)
-            row = start + 2 + slot
+            row = start + 3 + slot
             self.A[row, 1:] = _cut(i, k, z1, z2)
             self.lo[row] = -g * (r11 * z1 * z1 + 2.0 * r12 * z1 * z2 + r22 * z2 * z2)
             self.used[i] = used + 1
@@ -248,7 +273,8 @@ class LmiFloor(LmiHand):
         import daqp
 
         self.model = daqp.Model()
-        self.model.setup(self.H, self.q, self.A, self.hi, self.lo, np.zeros(41, dtype=np.int32))
+        self.model.setup(self.H, self.q, self.A, self.hi, self.lo,
+                         np.zeros(_N_ROWS, dtype=np.int32))
         settings = self.model.settings
         settings["iter_limit"] = 4000
         settings["primal_tol"] = 1e-8  # as pcbf_rt.backends.daqp_

@@ -71,10 +71,42 @@ class LmiRows(LmiLayout):
             self._fill_floats(ctx.ks, ctx.t)
         else:
             self._fill_arrays(ctx.k, ctx.t)
+        if self._pred_states:
+            self._predict()
         np.matmul(self._Z, self._DR, out=self._Ak)
         np.matmul(self._Z, self._rhs, out=self.lo)
         if self._n_free:
             self.lo += self._pen
+
+    def _predict(self) -> None:
+        """Write each 2×2 LMI's predicted cut: its null direction extrapolated one step.
+
+        With e = (cos 2θ, sin 2θ) = 2(p, q) of λ_min's eigenvector of M at the last two steps'
+        answers (``final_pq``, ``prev_pq``), the prediction advances the angle by its last
+        step, e_pred = e₁²·ē₀ (unit complex numbers; e₁ alone after one step). Any direction
+        gives a cut the exact condition implies, so this only tightens the relaxation; it
+        saves most re-solves where an active LMI's null direction turns smoothly (docs/lmi.md
+        §2). Its row keeps its last direction while no new one is known (never −∞ again).
+        """
+        Zf, C = self._Zf, self._C
+        for s in self._pred_states:
+            fin = s.final_pq
+            if fin is None:
+                continue
+            p, q = fin
+            prev, s.prev_pq = s.prev_pq, fin
+            if prev is not None and prev is not fin:
+                a, b, c, d = 2.0 * p, 2.0 * q, 2.0 * prev[0], 2.0 * prev[1]
+                re, im = a * c + b * d, b * c - a * d  # e₁·ē₀
+                x, y = a * re - b * im, a * im + b * re
+                n = math.hypot(x, y)
+                if n > 0.0:
+                    p, q = 0.5 * (x / n), 0.5 * (y / n)
+            i = s.pred_row * C + s.off
+            Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = 0.5 - p, -q, -q, 0.5 + p
+            if self._pen_f[s.pred_row] != 0.0:
+                self._pen_f[s.pred_row] = 0.0
+                self._n_free -= 1
 
     def _fill_floats(self, ks: list[float], t: float) -> None:
         """R, ∂R/∂k and rhs of every (2×2) LMI from ``evaluate2``, in one write; eigen-cuts."""
@@ -205,12 +237,13 @@ class LmiRows(LmiLayout):
             if s.small:
                 o = s.off
                 lam, _, p, q = proj2(Ml[o], Ml[o + 1], Ml[o + 3])
+                s.final_pq = (p, q)
             else:
                 lam = self._lam_min(s, Ml)
             s.lam_at = (kd, lam)
             if lam >= -self.tol:
                 continue
-            row = s.row0 + s.r + self._slot(s)
+            row = s.first_slot + self._slot(s)
             z_row, a_row = self._row_views[row]
             if s.small:  # vec(ζζᵀ) of λ_min's eigenvector ζ, written on floats
                 xx, xy, yy = 0.5 - p, -q, 0.5 + p

@@ -43,13 +43,24 @@ class LmiState:
 
     The block stacks the LMIs' data column-wise: LMI i owns columns ``off : off + r²`` of the
     stacked vec(R), ∂vec(R)/∂k, vec(∂R/∂t) and of the direction matrix Z, and rows
-    ``row0 : row0 + r + n_refine`` of the block (r eigen-cuts, then its refinement slots).
+    ``row0 : row0 + n_rows`` of the block: r eigen-cuts, the predicted cut (2×2 LMIs of a
+    predicting block), then its refinement slots from ``first_slot``.
     """
 
-    def __init__(self, c: MatrixConstraint, n_refine: int, row0: int, off: int) -> None:
+    def __init__(self, c: MatrixConstraint, n_refine: int, row0: int, off: int,
+                 predict: bool) -> None:
         r = c.size
         self.c, self.r, self.rr = c, r, r * r
         self.n_refine, self.row0, self.off = n_refine, row0, off
+        self.n_pred = 1 if predict and r == 2 else 0
+        self.pred_row = row0 + r if self.n_pred else -1
+        """Row of the predicted cut (−1: none)."""
+        self.first_slot = row0 + r + self.n_pred
+        self.n_rows = r + self.n_pred + n_refine
+        self.final_pq: tuple[float, float] | None = None
+        """(p, q) of λ_min's eigenvector of M at the last refinement pass (``proj2``)."""
+        self.prev_pq: tuple[float, float] | None = None
+        """The same one step earlier (the prediction extrapolates from both)."""
         self.cols: tuple[int, ...] = ()
         # views into the block's stacked buffers, set by LmiRows.pattern
         self.R: FloatArray = np.zeros((r, r))
@@ -96,6 +107,7 @@ class LmiLayout(RowBlock):
         gamma: γ_R of α_R(y) = γ_R·y in [1/s] (eq. 25).
         n_refine: Refinement rows per LMI (= most refinement rounds per step).
         tol: Refinement tolerance on λ_min(Ṙ(k̇*) + γ_R R).
+        predict: Whether each 2×2 LMI has a predicted cut (``LmiRows._predict``).
     """
 
     soft = True
@@ -109,6 +121,7 @@ class LmiLayout(RowBlock):
         *,
         n_refine: int = DEFAULT_N_REFINE,
         tol: float = DEFAULT_TOL,
+        predict: bool = True,
         name: str = "lmi",
     ) -> None:
         """Group LMI constraints into one block.
@@ -118,6 +131,8 @@ class LmiLayout(RowBlock):
             gamma: γ_R > 0 [1/s].
             n_refine: Refinement rows per LMI (≥ 0).
             tol: Refinement tolerance (> 0).
+            predict: Give each 2×2 LMI one more row, the cut along its null direction
+                extrapolated from the last two steps (docs/lmi.md §2; default on).
             name: Block name.
 
         Raises:
@@ -134,6 +149,8 @@ class LmiLayout(RowBlock):
             raise ProblemError(f"n_refine must be an integer ≥ 0, got {n_refine!r}")
         if not (math.isfinite(tol) and tol > 0):
             raise ProblemError(f"refinement tol must be finite and > 0, got {tol!r}")
+        if not isinstance(predict, bool):
+            raise ProblemError(f"predict must be True or False, got {predict!r}")
         self.name = name
         self.uses_dynamics = False
         self.constraints = tuple(constraints)
@@ -141,7 +158,8 @@ class LmiLayout(RowBlock):
         self.n_refine = n_refine
         self.tol = float(tol)
         self.refine_rounds = n_refine
-        self.n_rows = sum(c.size + n_refine for c in constraints)
+        self.predict = predict
+        self.n_rows = sum(c.size + n_refine + (predict and c.size == 2) for c in constraints)
         self.report_names = tuple(
             n for c in constraints
             for n in (*(f"{c.name}.eig{j}" for j in range(c.size)),
@@ -173,14 +191,14 @@ class LmiLayout(RowBlock):
                 if not 0 <= l < n_kd:
                     raise ProblemError(f"LMI {c.name!r}: depends_on index {l} outside "
                                        f"[0, {n_kd})")
-            s = LmiState(c, self.n_refine, row, off)
+            s = LmiState(c, self.n_refine, row, off, self.predict)
             s.cols = tuple(cols)
             s.eig_rows_at = 8 * (row * C_all + off)
             if s.r == 2:
                 s.pack_eig = struct.Struct(f"4d{8 * (C_all - 4)}x4d")
-            mask[row:row + s.r + self.n_refine, [m + l for l in cols]] = True
+            mask[row:row + s.n_rows, [m + l for l in cols]] = True
             self._states.append(s)
-            row += s.r + self.n_refine
+            row += s.n_rows
             off += s.rr
         # stacked: [vec R_i ...], ∂/∂k as (C, n_kd), rhs, [vec ∂R_i/∂t ...] in one buffer (one
         # dot product checks what evaluate wrote; the float path writes all but ∂R/∂t at once)
@@ -207,7 +225,8 @@ class LmiLayout(RowBlock):
         self._pack_report = struct.Struct(f"{len(self.report_names)}d")
         self._report_out, self._report_bytes = None, self._Z_bytes
         self._pen = np.zeros(self.n_rows)
-        """0 on rows holding a cut, −∞ on refinement slots never used (added to lo)."""
+        """0 on rows holding a cut, −∞ on predicted and refinement rows never used (added to
+        lo)."""
         for s in self._states:
             cs = slice(s.off, s.off + s.rr)
             s.R = self._Rv[cs].reshape(s.r, s.r)
@@ -215,11 +234,12 @@ class LmiLayout(RowBlock):
             s.dR = self._DR[cs].T.reshape(n_kd, s.r, s.r)
             if not np.shares_memory(s.dR, self._DR):  # pragma: no cover - numpy guarantees
                 raise ProblemError("internal: ∂R/∂k view is not a view")
-            self._pen[s.row0 + s.r:s.row0 + s.r + s.n_refine] = -INF
-            s.Z_slots = self._Z[s.row0 + s.r:s.row0 + s.r + s.n_refine, cs]
+            self._pen[s.row0 + s.r:s.row0 + s.n_rows] = -INF
+            s.Z_slots = self._Z[s.first_slot:s.first_slot + s.n_refine, cs]
             s.M = self._Mv[cs]
-        self._n_free = self.n_refine * len(self._states)
-        """Refinement slots never used (while > 0, fill adds the −∞ of ``_pen`` to lo)."""
+        self._pred_states = [s for s in self._states if s.n_pred]
+        self._n_free = self._n_unused()
+        """Rows never used (while > 0, fill adds the −∞ of ``_pen`` to lo)."""
         self._time_varying = any(c.time_varying for c in self.constraints)
         self._any_small = any(s.small for s in self._states)
         self._floats = all(s.floats for s in self._states)
@@ -237,12 +257,16 @@ class LmiLayout(RowBlock):
         self._Ak = A[:, self._m:]
         self._row_views = [(self._Z[i], self._Ak[i]) for i in range(self.n_rows)]
 
+    def _n_unused(self) -> int:
+        return sum(s.n_pred + s.n_refine for s in self._states)
+
     def reset(self) -> None:
-        """Drop the kept refinement cuts (their rows return to −∞ with the filter's reset)."""
-        self._n_free = self.n_refine * len(self._states)
+        """Drop the kept and predicted cuts (their rows return to −∞ with the filter's reset)."""
+        self._n_free = self._n_unused()
         for s in self._states:
             s.used = s.filled = 0
-            slots = slice(s.row0 + s.r, s.row0 + s.r + s.n_refine)
-            self._Z[slots] = 0.0
-            self._pen[slots] = -INF
+            rows = slice(s.row0 + s.r, s.row0 + s.n_rows)
+            self._Z[rows] = 0.0
+            self._pen[rows] = -INF
             s.lam_at = (None, 0.0)
+            s.final_pq = s.prev_pq = None

@@ -328,6 +328,7 @@ def make_problem(
     gamma_h: float = DEFAULT_GAMMA_H,
     gamma_R: float = DEFAULT_GAMMA_R,
     n_refine: int = DEFAULT_N_REFINE,
+    predict: bool = True,
     lqr_Q: object = None,
     lqr_R: object = None,
     b0: float = 1e-6,
@@ -341,6 +342,7 @@ def make_problem(
         gamma_h: Gain of α(h) = γ_h·h [1/s].
         gamma_R: Gain of the LMI condition Ṙ + γ_R R ⪰ 0 (eq. 25) [1/s].
         n_refine: Refinement rows per LMI.
+        predict: Predicted cut per LMI (``LmiRows``; docs/lmi.md §2).
         lqr_Q: LQR state weight for k(0) (default I).
         lqr_R: LQR input weight for k(0) (default 1).
         b0: Initial b (paper: 1e-6).
@@ -361,7 +363,8 @@ def make_problem(
     P0, K0 = lqr(lqr_Q, lqr_R)
     k0 = PACKING.pack(b=b0, P=P0, K=K0)
     piece = EllipseBarrier(-1.0, 1.0, rate_limit, sampled=sampled)
-    lmis = LmiRows([LyapunovLmi(), InputLmi(), StateLmi()], gamma_R, n_refine=n_refine)
+    lmis = LmiRows([LyapunovLmi(), InputLmi(), StateLmi()], gamma_R, n_refine=n_refine,
+                   predict=predict)
     return Problem(
         f=lambda x: A @ x, g=lambda x: B, n_x=2, inputs=InputPolytope.box(-1.0, 1.0),
         params=PACKING.dim, barrier=[piece], blocks=[lmis, RateLimit(rate_limit)], mu=mu,

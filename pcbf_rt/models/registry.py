@@ -111,6 +111,7 @@ def _lmi_build(params: Params, signals: Signals) -> Problem:
 
     return lmi.make_problem(mu=params["mu"], gamma_h=params["gamma_h"],
                             gamma_R=params["gamma_R"], n_refine=params["n_refine"],
+                            predict=params["predict"],
                             lqr_Q=matrix(params["lqr_Q"]), lqr_R=matrix(params["lqr_R"]),
                             b0=params["b0"], sampled=params["sampled"],
                             rate_limit=params["rate_limit"])

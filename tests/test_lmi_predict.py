@@ -1,0 +1,106 @@
+"""The predicted cut of 2×2 LMIs (``LmiRows(predict=True)``, docs/lmi.md §2).
+
+Each step a 2×2 LMI gets one cut along its null direction extrapolated from the last two
+steps' answers. Any direction gives a cut the exact LMI implies, so the prediction must leave
+the exact condition and its tolerance as they were and only save re-solves.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from lmi_rows import rows_after
+
+from pcbf_rt import SafetyFilter
+from pcbf_rt.constraints.lmi import LmiRows, MatrixConstraint
+from pcbf_rt.constraints.lmi_small import proj2
+
+
+class Fixed(MatrixConstraint):
+    """A 2×2 LMI with fixed data."""
+
+    size = 2
+
+    def __init__(self, R: np.ndarray, dR: np.ndarray) -> None:
+        self.name = "F"
+        self.R, self.dR = R, dR
+
+    def evaluate(self, k, t, R, dR, dRt) -> None:
+        R[:] = self.R
+        dR[:] = self.dR
+
+
+def _pq(theta: float) -> tuple[float, float]:
+    """(p, q) of ζ = (−sin θ, cos θ), as proj2 reports λ_min's eigenvector."""
+    c, s = math.cos(theta), math.sin(theta)
+    return 0.5 - s * s, s * c
+
+
+@pytest.mark.parametrize(("theta0", "theta1"), [(0.1, 0.13), (1.5, 1.62), (-0.7, -0.9),
+                                                (3.1, 3.2)])
+def test_prediction_advances_the_null_direction_by_its_last_step(theta0: float,
+                                                                 theta1: float) -> None:
+    """From directions at angles θ0, θ1 the predicted cut's direction is at 2θ1 − θ0 (as a
+    projector: rounding of a few operations on unit numbers, 1e-14)."""
+    block = LmiRows([Fixed(np.eye(2), np.zeros((1, 2, 2)))], 1.0, n_refine=1)
+    rows_after(block, 1, [])
+    s = block._states[0]
+    s.prev_pq, s.final_pq = _pq(theta0), _pq(theta1)
+    block._predict()
+    got = block._Z[s.pred_row, :4]
+    c, sn = math.cos(2 * theta1 - theta0), math.sin(2 * theta1 - theta0)
+    assert np.allclose(got, (sn * sn, -sn * c, -sn * c, c * c), rtol=0, atol=1e-14)
+    assert block._pen[s.pred_row] == 0.0  # the row holds a cut from now on
+
+
+def test_first_prediction_repeats_the_last_direction_and_rows_start_unused() -> None:
+    """Before any answer the predicted row is −∞ (never in DAQP's working set); after one
+    step it is the cut of the last answer's null direction (no second point to extrapolate
+    from); reset() returns it to −∞."""
+    G = np.array([[1.0, 0.3], [0.3, 0.5]])
+    block = LmiRows([Fixed(G, np.array([[[0.0, 1.0], [1.0, 0.0]], np.eye(2)]))], 2.0,
+                    n_refine=2)
+    out = rows_after(block, 2, [np.array([-3.0, 0.5])])
+    s = block._states[0]
+    assert out[0][1][s.pred_row] == -np.inf
+    assert s.final_pq is not None
+    M = 2.0 * G + (-3.0) * np.array([[0.0, 1.0], [1.0, 0.0]]) + 0.5 * np.eye(2)
+    _, _, p, q = proj2(M[0, 0], M[0, 1], M[1, 1])
+    block.fill(block._ctx)
+    assert np.allclose(block._Z[s.pred_row, :4], (0.5 - p, -q, -q, 0.5 + p), rtol=0,
+                       atol=1e-15)
+    assert np.isfinite(block.lo[s.pred_row])
+    block.reset()
+    block.fill(block._ctx)
+    assert block.lo[s.pred_row] == -np.inf and s.final_pq is None
+
+
+def test_prediction_halves_the_solves_of_the_4_2_replay_with_the_same_exact_condition() -> None:
+    """On the §4.2 replay (500 steps) the predicted cut removes most re-solves (measured 2.04
+    → 1.04 solves per step; asserted: ≤ 1.2 against ≥ 1.8) while every answer kept still
+    satisfies the exact LMI condition λ_min(Ṙ + γ_R R) ≥ −tol, every step optimal, and DAQP
+    never restarts cold."""
+    from pcbf_rt.bench.scenarios import all_scenarios
+    from pcbf_rt.models import lmi
+
+    sc = all_scenarios()["lmi_double_integrator"]
+    solves = {}
+    for predict in (True, False):
+        problem = lmi.make_problem(predict=predict)
+        flt = SafetyFilter(problem, dt=sc.dt)
+        assert flt.block("lmi").predict is predict
+        names = flt.report_names
+        lam_cols = [names.index(f"{c}.lambda_min_exact") for c in ("R1", "R2", "R3")]
+        x, n = np.zeros(2), []
+        for i, r in enumerate(sc.references()):
+            u = flt(x, r, i * sc.dt)
+            rec = flt.last
+            assert rec is not None and rec.status.value == "optimal"
+            assert min(rec.reports[lam_cols]) >= -flt.block("lmi").tol
+            n.append(rec.solves)
+            x = sc.plant(x, float(u[0]))
+        assert flt.backend.cold_retries == 0
+        solves[predict] = float(np.mean(n))
+    assert solves[True] <= 1.2 and solves[False] >= 1.8, solves
