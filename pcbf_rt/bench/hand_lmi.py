@@ -128,15 +128,18 @@ class LmiHand:
         self.lo[41:44], self.hi[41:44] = -kappa, kappa
         self.q = np.zeros(7)
         self.used = [0, 0, 0]
-        # kept refinement cuts (warm cuts, as pcbf_rt.constraints.lmi): per LMI the slots'
-        # vec(ζζᵀ), how many are filled, and ∂R/∂k as (6, 4) for re-evaluating them
-        self.Z = np.zeros((3, _N_REFINE, 4))
+        # the predicted cuts' and the kept refinement cuts' vec(ζζᵀ) of all three LMIs as one
+        # block-diagonal matrix (warm cuts, as pcbf_rt.constraints.lmi: LMI i's rows 11i
+        # (predicted) and 11i + 1 + j (slot j), columns 4i … 4i + 3), re-evaluated each step
+        # by one product with the stacked ∂vec R/∂k; −∞ on rows never used; the block's rows
+        self.Z = np.zeros((3 * (1 + _N_REFINE), 12))
+        self.pen = np.full(3 * (1 + _N_REFINE), _NINF)
+        self.rows = np.array([st + 2 + j for st in _STARTS for j in range(1 + _N_REFINE)])
         self.filled = [0, 0, 0]
         # predicted cuts: (p, q) of λ_min's eigenvector of M at the last two answers, with
-        # vec(ζζᵀ) = (½ − p, −q, −q, ½ + p), and the predicted direction
+        # vec(ζζᵀ) = (½ − p, −q, −q, ½ + p)
         self.pq: list[tuple[float, float] | None] = [None, None, None]
         self.pq_prev: list[tuple[float, float] | None] = [None, None, None]
-        self.Zp = np.zeros((3, 4))
         self.D = np.zeros((3, 6, 4))
         self.slack = np.zeros(_N_REFINE)
         self.R: tuple[Sym, Sym, Sym] = _lmis(self.k0)
@@ -148,6 +151,7 @@ class LmiHand:
         self.used, self.filled = [0, 0, 0], [0, 0, 0]
         self.pq, self.pq_prev = [None, None, None], [None, None, None]
         self.Z[:] = 0.0
+        self.pen[:] = _NINF
         self.A[2:41] = 0.0
         self.lo[2:41] = _NINF
 
@@ -174,30 +178,25 @@ class LmiHand:
             A[start + 1, 1:] = _cut(i, k, c, s)
             lo[start], lo[start + 1] = -g * w0, -g * w1_
             self.used[i] = 0
-            f, pq = self.filled[i], self.pq[i]
-            if not (f or pq is not None):
-                continue
-            D = self.D[i]
-            D.flat[:] = _derivs(i, k)
-            r11, r12, r22 = R[i]
-            rhs = np.array([-g * r11, -g * r12, -g * r12, -g * r22])
-            if pq is not None:  # the predicted cut
+            pq = self.pq[i]
+            if pq is not None:  # the predicted cut: e_pred = e₁²·ē₀ with e = 2(p, q)
                 p, q = pq
                 prev, self.pq_prev[i] = self.pq_prev[i], pq
-                if prev is not None and prev is not pq:  # e_pred = e₁²·ē₀, e = 2(p, q)
+                if prev is not None and prev is not pq:
                     a, b, c, d = 2.0 * p, 2.0 * q, 2.0 * prev[0], 2.0 * prev[1]
                     re, im = a * c + b * d, b * c - a * d
                     xx, yy = a * re - b * im, a * im + b * re
                     n = math.hypot(xx, yy)
                     p, q = 0.5 * (xx / n), 0.5 * (yy / n)
-                zp = self.Zp[i]
-                zp[:] = (0.5 - p, -q, -q, 0.5 + p)
-                A[start + 2, 1:] = zp @ D.T
-                lo[start + 2] = zp @ rhs
-            if f:  # re-evaluate the kept cuts at this step's k
-                Z = self.Z[i, :f]
-                A[start + 3:start + 3 + f, 1:] = Z @ D.T
-                lo[start + 3:start + 3 + f] = Z @ rhs
+                j = 11 * i
+                self.Z[j, 4 * i:4 * i + 4] = (0.5 - p, -q, -q, 0.5 + p)
+                self.pen[j] = 0.0
+            self.D[i].flat[:] = _derivs(i, k)
+        # the predicted and the kept cuts of all three LMIs at this step's k: one product
+        D = self.D.transpose(0, 2, 1).reshape(12, 6)
+        rhs = np.array([-g * v for Ri in R for v in (Ri[0], Ri[1], Ri[1], Ri[2])])
+        A[self.rows, 1:] = self.Z @ D
+        lo[self.rows] = self.Z @ rhs + self.pen
         self.q[0] = -2.0 * u_ref
 
     def add_cuts(self, z: FloatArray) -> bool:
@@ -220,10 +219,12 @@ class LmiHand:
             if f < _N_REFINE:  # a free slot, else the kept cut slackest at the answer
                 slot, self.filled[i] = f, f + 1
             else:
-                np.matmul(self.Z[i], [m11, m12, m12, m22], out=self.slack)
+                np.matmul(self.Z[11 * i + 1:11 * i + 11, 4 * i:4 * i + 4],
+                          [m11, m12, m12, m22], out=self.slack)
                 slot = int(np.argmax(self.slack))
             z12 = z1 * z2
-            self.Z[i, slot] = (z1 * z1, z12, z12, z2 * z2)
+            self.Z[11 * i + 1 + slot, 4 * i:4 * i + 4] = (z1 * z1, z12, z12, z2 * z2)
+            self.pen[11 * i + 1 + slot] = 0.0
             row = start + 3 + slot
             self.A[row, 1:] = _cut(i, k, z1, z2)
             self.lo[row] = -g * (r11 * z1 * z1 + 2.0 * r12 * z1 * z2 + r22 * z2 * z2)
