@@ -178,8 +178,6 @@ def test_rows_report_names_pattern_and_guard() -> None:
     c2 = DataLmi("S", R2, np.array([sym(rng, 3) for _ in range(3)]))
     c2.depends_on = (0, 2)
     c2.dR[1] = 0.0
-    # a 2×2 LMI gets a predicted cut by default, a larger one does not
-    assert LmiRows([c1, c2], 5.0, n_refine=3).n_rows == (2 + 1 + 3) + (3 + 3)
     block = LmiRows([c1, c2], 5.0, n_refine=3, predict=False)
     assert block.n_rows == (2 + 3) + (3 + 3)
     assert block.report_names == ("R1.eig0", "R1.eig1", "R1.lambda_min_exact", "R1.rounds",
@@ -360,7 +358,7 @@ def test_2x2_float_path_matches_the_numpy_path(seed: int) -> None:
 
 
 def test_kept_refinement_cuts_are_reevaluated_each_step_never_parked() -> None:
-    """Warm cuts: a refinement slot once used, and the predicted row once written, hold at
+    """Warm cuts: a refinement slot once used (by a refinement or a predicted cut) holds at
     every later step the exact cut ζᵀ(Σ_l ∂R/∂k_l k̇_l)ζ ≥ −γ_R ζᵀRζ of their direction at that
     step's k (checked against an independent NumPy evaluation to 1e-12·(1 + |value|),
     rounding of O(1–10) sums); unused slots stay at −∞; DAQP never needs a cold restart; and
@@ -374,7 +372,7 @@ def test_kept_refinement_cuts_are_reevaluated_each_step_never_parked() -> None:
     assert isinstance(block, LmiRows)
     names = flt.report_names
     x = np.zeros(2)
-    filled_seen = predicted = 0
+    filled_seen = 0
     for i, r in enumerate(sc.references()):
         u = flt(x, r, i * sc.dt)
         rec = flt.last
@@ -386,11 +384,8 @@ def test_kept_refinement_cuts_are_reevaluated_each_step_never_parked() -> None:
             f = s.filled
             filled_seen = max(filled_seen, f)
             first = s.first_slot  # the LMI's refinement slots, in the block's rows
-            assert first == s.pred_row + 1
             assert np.all(block.lo[first + f:first + s.n_refine] == -np.inf)
-            rows = [s.pred_row] if np.isfinite(block.lo[s.pred_row]) else []
-            predicted += bool(rows)
-            rows += range(first, first + f)
+            rows = list(range(first, first + f))
             if not rows:
                 continue
             R, dR, dRt = np.zeros((2, 2)), np.zeros((6, 2, 2)), np.zeros((2, 2))
@@ -406,7 +401,6 @@ def test_kept_refinement_cuts_are_reevaluated_each_step_never_parked() -> None:
             assert np.all(np.abs(got_lo - rhs) <= 1e-12 * (1 + np.abs(rhs)))
         x = sc.plant(x, float(u[0]))
     assert filled_seen == block.n_refine  # the replay exercises slot replacement too
-    assert predicted >= 3 * (len(sc.references()) - 2)  # every LMI from its second step on
     assert flt.backend.cold_retries == 0
 
 

@@ -1,8 +1,9 @@
-"""The predicted cut of 2×2 LMIs (``LmiRows(predict=True)``, docs/lmi.md §2).
+"""The predicted cut of 2×2 LMIs (``LmiRows(predict=True)``, experimental; docs/lmi.md §2).
 
-Each step a 2×2 LMI gets one cut along its null direction extrapolated from the last two
-steps' answers. Any direction gives a cut the exact LMI implies, so the prediction must leave
-the exact condition and its tolerance as they were and only save re-solves.
+Each step a 2×2 LMI's null direction extrapolated from the last two steps' answers replaces
+its nearest kept cut. Any direction gives a cut the exact LMI implies, so the prediction must
+leave the exact condition and its tolerance as they were and only save re-solves. It is off
+by default: randomized campaigns found steps where DAQP cycled with it (docs/lmi.md §2).
 """
 
 from __future__ import annotations
@@ -43,38 +44,61 @@ def _pq(theta: float) -> tuple[float, float]:
 def test_prediction_advances_the_null_direction_by_its_last_step(theta0: float,
                                                                  theta1: float) -> None:
     """From directions at angles θ0, θ1 the predicted cut's direction is at 2θ1 − θ0 (as a
-    projector: rounding of a few operations on unit numbers, 1e-14)."""
-    block = LmiRows([Fixed(np.eye(2), np.zeros((1, 2, 2)))], 1.0, n_refine=1)
+    projector: rounding of a few operations on unit numbers, 1e-14); with no kept cut it
+    takes the first free slot, which holds a cut from then on."""
+    block = LmiRows([Fixed(np.eye(2), np.zeros((1, 2, 2)))], 1.0, n_refine=2, predict=True)
     rows_after(block, 1, [])
     s = block._states[0]
     s.prev_pq, s.final_pq = _pq(theta0), _pq(theta1)
     block._predict()
-    got = block._Z[s.pred_row, :4]
+    got = block._Z[s.first_slot, :4]
     c, sn = math.cos(2 * theta1 - theta0), math.sin(2 * theta1 - theta0)
     assert np.allclose(got, (sn * sn, -sn * c, -sn * c, c * c), rtol=0, atol=1e-14)
-    assert block._pen[s.pred_row] == 0.0  # the row holds a cut from now on
+    assert s.filled == 1 and block._pen[s.first_slot] == 0.0
+    assert block._pen[s.first_slot + 1] == -np.inf
 
 
-def test_first_prediction_repeats_the_last_direction_and_rows_start_unused() -> None:
-    """Before any answer the predicted row is −∞ (never in DAQP's working set); after one
-    step it is the cut of the last answer's null direction (no second point to extrapolate
-    from); reset() returns it to −∞."""
+def test_prediction_replaces_the_kept_cut_nearest_to_it() -> None:
+    """A predicted direction almost parallel to a kept cut would make a nearly duplicate row
+    (DAQP cycled on them, exit −2, in campaigns): it replaces the kept cut nearest to it,
+    by (ζ_jᵀζ)², and leaves the others."""
+    block = LmiRows([Fixed(np.eye(2), np.zeros((1, 2, 2)))], 1.0, n_refine=3, predict=True)
+    rows_after(block, 1, [])
+    s = block._states[0]
+    kept = [0.0, 0.8, 2.0]  # directions of three kept cuts
+    for j, th in enumerate(kept):
+        c, sn = math.cos(th), math.sin(th)
+        block._Z[s.first_slot + j, :4] = (sn * sn, -sn * c, -sn * c, c * c)
+    s.filled = 3
+    before = block._Z[s.first_slot:s.first_slot + 3, :4].copy()
+    s.prev_pq, s.final_pq = _pq(0.7), _pq(0.75)  # predicts 0.8 + … ≈ 0.80: nearest is slot 1
+    block._predict()
+    after = block._Z[s.first_slot:s.first_slot + 3, :4]
+    assert np.array_equal(after[[0, 2]], before[[0, 2]])
+    c, sn = math.cos(0.8), math.sin(0.8)
+    assert np.allclose(after[1], (sn * sn, -sn * c, -sn * c, c * c), rtol=0, atol=1e-14)
+
+
+def test_first_prediction_repeats_the_last_direction_and_reset_forgets_it() -> None:
+    """After one step (no second point to extrapolate from) the predicted cut is the last
+    answer's null direction; reset() forgets the directions and frees the slots (−∞)."""
     G = np.array([[1.0, 0.3], [0.3, 0.5]])
     block = LmiRows([Fixed(G, np.array([[[0.0, 1.0], [1.0, 0.0]], np.eye(2)]))], 2.0,
-                    n_refine=2)
-    out = rows_after(block, 2, [np.array([-3.0, 0.5])])
+                    n_refine=2, predict=True)
+    rows_after(block, 2, [np.array([-3.0, 0.5])])
     s = block._states[0]
-    assert out[0][1][s.pred_row] == -np.inf
     assert s.final_pq is not None
     M = 2.0 * G + (-3.0) * np.array([[0.0, 1.0], [1.0, 0.0]]) + 0.5 * np.eye(2)
     _, _, p, q = proj2(M[0, 0], M[0, 1], M[1, 1])
+    n_kept = s.filled
     block.fill(block._ctx)
-    assert np.allclose(block._Z[s.pred_row, :4], (0.5 - p, -q, -q, 0.5 + p), rtol=0,
-                       atol=1e-15)
-    assert np.isfinite(block.lo[s.pred_row])
+    Z = block._Z[s.first_slot:s.first_slot + max(n_kept, 1), :4]
+    hit = np.isclose(Z, (0.5 - p, -q, -q, 0.5 + p), rtol=0, atol=1e-15).all(axis=1)
+    assert hit.any() and np.all(np.isfinite(block.lo[s.first_slot:s.first_slot + s.filled]))
     block.reset()
     block.fill(block._ctx)
-    assert block.lo[s.pred_row] == -np.inf and s.final_pq is None
+    assert s.final_pq is None and s.filled == 0
+    assert np.all(block.lo[s.first_slot:s.first_slot + 2] == -np.inf)
 
 
 def test_prediction_halves_the_solves_of_the_4_2_replay_with_the_same_exact_condition() -> None:

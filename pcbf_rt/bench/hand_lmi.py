@@ -1,18 +1,16 @@
 """The LMI example (paper §4.2) written by hand: the cut-QP floor and the user-written SDP.
 
 The same QP :func:`pcbf_rt.models.lmi.make_problem` compiles, with every number computed
-inline in plain Python floats for this one problem. z = (u, ḃ, Ṗ11, Ṗ12, Ṗ22, K̇1, K̇2), 44 rows:
+inline in plain Python floats for this one problem. z = (u, ḃ, Ṗ11, Ṗ12, Ṗ22, K̇1, K̇2), 41 rows:
 
 * row 0: u ∈ [−1, 1];
 * row 1: the sampled-data barrier row of h = b − ½xᵀPx (see ``pcbf_rt.models.lmi``);
-* rows 2–14, 15–27, 28–40: R1 = −P(A − BK) − (A − BK)ᵀP, R2 = P − 2b KᵀK, R3 = P − diag(2b, 0),
-  each with its two eigen-cuts ξᵀ(Σ_l ∂R/∂k_l k̇_l)ξ ≥ −γ_R λ(R), its predicted cut (the null
-  direction of M = Ṙ(k̇) + γ_R R at the last two answers, its angle advanced by one step, as
-  ``LmiRows._predict``) and ten refinement slots: a cut is added while
-  λ_min(Ṙ(k̇*) + γ_R R) < −1e-6 (up to ten re-solves) into a free slot, else over the kept cut
-  slackest at the answer; kept cuts are re-evaluated at each step's k (warm cuts, as
-  ``pcbf_rt.constraints.lmi``) and never parked again;
-* rows 41–43: |Ṗ_l| ≤ κ;
+* rows 2–13, 14–25, 26–37: R1 = −P(A − BK) − (A − BK)ᵀP, R2 = P − 2b KᵀK, R3 = P − diag(2b, 0),
+  each with its two eigen-cuts ξᵀ(Σ_l ∂R/∂k_l k̇_l)ξ ≥ −γ_R λ(R) and ten refinement slots: a
+  cut is added while λ_min(Ṙ(k̇*) + γ_R R) < −1e-6 (up to ten re-solves) into a free slot, else
+  over the kept cut slackest at the answer; kept cuts are re-evaluated at each step's k (warm
+  cuts, as ``pcbf_rt.constraints.lmi``) and never parked again;
+* rows 38–40: |Ṗ_l| ≤ κ;
 
 with ∂R/∂k written out analytically, 2×2 eigen-decompositions in closed form, the Euler step
 k⁺ = k + dt·k̇ and the sample-exact guard on λ_min(R_i(k⁺)). :class:`LmiFloor` solves with one
@@ -35,8 +33,7 @@ from pcbf_rt.constraints.base import FloatArray
 _NINF = -math.inf
 _TOL = 1e-6
 _GUARD_TOL = 1e-12
-_STARTS = (2, 15, 28)
-_N_ROWS = 44
+_STARTS = (2, 14, 26)
 _N_REFINE = 10
 Sym = tuple[float, float, float]
 
@@ -105,9 +102,9 @@ class LmiHand:
     """Inline rows, refinement cuts and guarded k-update of the §4.2 cut QP.
 
     Attributes:
-        A: Rows, shape (44, 7).
-        lo: Lower bounds, shape (44,).
-        hi: Upper bounds, shape (44,).
+        A: Rows, shape (41, 7).
+        lo: Lower bounds, shape (41,).
+        hi: Upper bounds, shape (41,).
         q: Linear cost, shape (7,).
         H: Hessian 2·diag(1, μ, …, μ).
     """
@@ -118,28 +115,20 @@ class LmiHand:
         self.dt, self.gh, self.gR, self.kappa, self.refine = dt, gamma_h, gamma_R, kappa, refine
         self.k0 = [float(v) for v in k0]
         self.H = np.diag([2.0] + [2.0 * mu] * 6)
-        self.A = np.zeros((_N_ROWS, 7))
-        self.lo = np.full(_N_ROWS, _NINF)
-        self.hi = np.full(_N_ROWS, math.inf)
+        self.A = np.zeros((41, 7))
+        self.lo = np.full(41, _NINF)
+        self.hi = np.full(41, math.inf)
         self.A[0, 0], self.lo[0], self.hi[0] = 1.0, -1.0, 1.0
         self.A[1, 1] = 1.0
         for i in range(3):
-            self.A[41 + i, 2 + i] = 1.0
-        self.lo[41:44], self.hi[41:44] = -kappa, kappa
+            self.A[38 + i, 2 + i] = 1.0
+        self.lo[38:41], self.hi[38:41] = -kappa, kappa
         self.q = np.zeros(7)
         self.used = [0, 0, 0]
-        # the predicted cuts' and the kept refinement cuts' vec(ζζᵀ) of all three LMIs as one
-        # block-diagonal matrix (warm cuts, as pcbf_rt.constraints.lmi: LMI i's rows 11i
-        # (predicted) and 11i + 1 + j (slot j), columns 4i … 4i + 3), re-evaluated each step
-        # by one product with the stacked ∂vec R/∂k; −∞ on rows never used; the block's rows
-        self.Z = np.zeros((3 * (1 + _N_REFINE), 12))
-        self.pen = np.full(3 * (1 + _N_REFINE), _NINF)
-        self.rows = np.array([st + 2 + j for st in _STARTS for j in range(1 + _N_REFINE)])
+        # kept refinement cuts (warm cuts, as pcbf_rt.constraints.lmi): per LMI the slots'
+        # vec(ζζᵀ), how many are filled, and ∂R/∂k as (6, 4) for re-evaluating them
+        self.Z = np.zeros((3, _N_REFINE, 4))
         self.filled = [0, 0, 0]
-        # predicted cuts: (p, q) of λ_min's eigenvector of M at the last two answers, with
-        # vec(ζζᵀ) = (½ − p, −q, −q, ½ + p)
-        self.pq: list[tuple[float, float] | None] = [None, None, None]
-        self.pq_prev: list[tuple[float, float] | None] = [None, None, None]
         self.D = np.zeros((3, 6, 4))
         self.slack = np.zeros(_N_REFINE)
         self.R: tuple[Sym, Sym, Sym] = _lmis(self.k0)
@@ -149,11 +138,9 @@ class LmiHand:
         """Back to k0 with no kept cuts."""
         self.k = list(self.k0)
         self.used, self.filled = [0, 0, 0], [0, 0, 0]
-        self.pq, self.pq_prev = [None, None, None], [None, None, None]
         self.Z[:] = 0.0
-        self.pen[:] = _NINF
-        self.A[2:41] = 0.0
-        self.lo[2:41] = _NINF
+        self.A[2:38] = 0.0
+        self.lo[2:38] = _NINF
 
     def fill(self, x: FloatArray, u_ref: float) -> None:
         """Barrier row, eigen-cuts, parked refinement rows, q."""
@@ -178,25 +165,15 @@ class LmiHand:
             A[start + 1, 1:] = _cut(i, k, c, s)
             lo[start], lo[start + 1] = -g * w0, -g * w1_
             self.used[i] = 0
-            pq = self.pq[i]
-            if pq is not None:  # the predicted cut: e_pred = e₁²·ē₀ with e = 2(p, q)
-                p, q = pq
-                prev, self.pq_prev[i] = self.pq_prev[i], pq
-                if prev is not None and prev is not pq:
-                    a, b, c, d = 2.0 * p, 2.0 * q, 2.0 * prev[0], 2.0 * prev[1]
-                    re, im = a * c + b * d, b * c - a * d
-                    xx, yy = a * re - b * im, a * im + b * re
-                    n = math.hypot(xx, yy)
-                    p, q = 0.5 * (xx / n), 0.5 * (yy / n)
-                j = 11 * i
-                self.Z[j, 4 * i:4 * i + 4] = (0.5 - p, -q, -q, 0.5 + p)
-                self.pen[j] = 0.0
-            self.D[i].flat[:] = _derivs(i, k)
-        # the predicted and the kept cuts of all three LMIs at this step's k: one product
-        D = self.D.transpose(0, 2, 1).reshape(12, 6)
-        rhs = np.array([-g * v for Ri in R for v in (Ri[0], Ri[1], Ri[1], Ri[2])])
-        A[self.rows, 1:] = self.Z @ D
-        lo[self.rows] = self.Z @ rhs + self.pen
+            f = self.filled[i]
+            if f:  # re-evaluate the kept cuts at this step's k
+                D = self.D[i]
+                D.flat[:] = _derivs(i, k)
+                r11, r12, r22 = R[i]
+                Z = self.Z[i, :f]
+                A[start + 2:start + 2 + f, 1:] = Z @ D.T
+                lo[start + 2:start + 2 + f] = Z @ np.array([-g * r11, -g * r12, -g * r12,
+                                                            -g * r22])
         self.q[0] = -2.0 * u_ref
 
     def add_cuts(self, z: FloatArray) -> bool:
@@ -210,7 +187,6 @@ class LmiHand:
                 continue
             m11, m12, m22 = _rate(i, k, kd, g, R[i])
             w0, _, c, s, _ = _eig(m11, m12, m22)
-            self.pq[i] = (0.5 - s * s, s * c)  # ζ = (−s, c): the predicted cut's source
             if w0 >= -_TOL:
                 continue
             z1, z2 = -s, c
@@ -219,13 +195,11 @@ class LmiHand:
             if f < _N_REFINE:  # a free slot, else the kept cut slackest at the answer
                 slot, self.filled[i] = f, f + 1
             else:
-                np.matmul(self.Z[11 * i + 1:11 * i + 11, 4 * i:4 * i + 4],
-                          [m11, m12, m12, m22], out=self.slack)
+                np.matmul(self.Z[i], [m11, m12, m12, m22], out=self.slack)
                 slot = int(np.argmax(self.slack))
             z12 = z1 * z2
-            self.Z[11 * i + 1 + slot, 4 * i:4 * i + 4] = (z1 * z1, z12, z12, z2 * z2)
-            self.pen[11 * i + 1 + slot] = 0.0
-            row = start + 3 + slot
+            self.Z[i, slot] = (z1 * z1, z12, z12, z2 * z2)
+            row = start + 2 + slot
             self.A[row, 1:] = _cut(i, k, z1, z2)
             self.lo[row] = -g * (r11 * z1 * z1 + 2.0 * r12 * z1 * z2 + r22 * z2 * z2)
             self.used[i] = used + 1
@@ -274,8 +248,7 @@ class LmiFloor(LmiHand):
         import daqp
 
         self.model = daqp.Model()
-        self.model.setup(self.H, self.q, self.A, self.hi, self.lo,
-                         np.zeros(_N_ROWS, dtype=np.int32))
+        self.model.setup(self.H, self.q, self.A, self.hi, self.lo, np.zeros(41, dtype=np.int32))
         settings = self.model.settings
         settings["iter_limit"] = 4000
         settings["primal_tol"] = 1e-8  # as pcbf_rt.backends.daqp_

@@ -15,7 +15,9 @@ The cuts are necessary conditions of the LMI, so they relax it (an outer approxi
 re-solved warm. Each LMI owns r + n_refine rows from compile time, so the sparsity never
 changes: a new cut takes a free refinement slot, else the kept cut slackest at the answer;
 kept cuts stay and are re-evaluated at every later step's k (warm cuts, :meth:`LmiRows.fill`);
-slots never used keep lower bound −∞.
+slots never used keep lower bound −∞. Optionally (``predict=True``, experimental) a 2×2 LMI's
+null direction extrapolated from the last two answers replaces its nearest kept cut at each
+step (:meth:`LmiRows._predict`), which removes most re-solves (docs/lmi.md §2).
 
 **Sampled-data guard.** The cuts are a continuous-time condition (d/dt λ_min = ξᵀṘξ ≥ −γλ_min
 at a simple eigenvalue), but k moves by an Euler step. :meth:`LmiRows.guard_margin` returns
@@ -83,10 +85,12 @@ class LmiRows(LmiLayout):
 
         With e = (cos 2θ, sin 2θ) = 2(p, q) of λ_min's eigenvector of M at the last two steps'
         answers (``final_pq``, ``prev_pq``), the prediction advances the angle by its last
-        step, e_pred = e₁²·ē₀ (unit complex numbers; e₁ alone after one step). Any direction
-        gives a cut the exact condition implies, so this only tightens the relaxation; it
-        saves most re-solves where an active LMI's null direction turns smoothly (docs/lmi.md
-        §2). Its row keeps its last direction while no new one is known (never −∞ again).
+        step, e_pred = e₁²·ē₀ (unit complex numbers; e₁ alone after one step). It replaces the
+        kept cut nearest to it (largest (ζ_jᵀζ)² = Z_j·vec(ζζᵀ)), or takes a free slot while
+        none is kept: a second cut almost parallel to a kept one made DAQP cycle (exit −2,
+        measured in campaigns). Any direction gives a cut the exact condition implies, so
+        this only moves the relaxation; it saves most re-solves where an active LMI's null
+        direction turns smoothly (docs/lmi.md §2).
         """
         Zf, C = self._Zf, self._C
         for s in self._pred_states:
@@ -102,11 +106,16 @@ class LmiRows(LmiLayout):
                 n = math.hypot(x, y)
                 if n > 0.0:
                     p, q = 0.5 * (x / n), 0.5 * (y / n)
-            i = s.pred_row * C + s.off
-            Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = 0.5 - p, -q, -q, 0.5 + p
-            if self._pen_f[s.pred_row] != 0.0:
-                self._pen_f[s.pred_row] = 0.0
-                self._n_free -= 1
+            v = s.pred
+            v[0], v[1], v[2], v[3] = 0.5 - p, -q, -q, 0.5 + p
+            if s.filled:
+                np.matmul(s.Z_slots, v, out=s.slack)  # (ζ_jᵀζ)², 0 on free slots
+                slot = int(s.slack.argmax())
+            else:
+                slot = self._slot(s)
+                self._pen_f[s.first_slot + slot] = 0.0
+            i = (s.first_slot + slot) * C + s.off
+            Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = v[0], v[1], v[2], v[3]
 
     def _fill_floats(self, ks: list[float], t: float) -> None:
         """R, ∂R/∂k and rhs of every (2×2) LMI from ``evaluate2``, in one write; eigen-cuts."""

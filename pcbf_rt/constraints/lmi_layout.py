@@ -43,8 +43,8 @@ class LmiState:
 
     The block stacks the LMIs' data column-wise: LMI i owns columns ``off : off + r²`` of the
     stacked vec(R), ∂vec(R)/∂k, vec(∂R/∂t) and of the direction matrix Z, and rows
-    ``row0 : row0 + n_rows`` of the block: r eigen-cuts, the predicted cut (2×2 LMIs of a
-    predicting block), then its refinement slots from ``first_slot``.
+    ``row0 : row0 + r + n_refine`` of the block: r eigen-cuts, then its refinement slots from
+    ``first_slot`` (which also take the predicted cuts of a predicting block).
     """
 
     def __init__(self, c: MatrixConstraint, n_refine: int, row0: int, off: int,
@@ -52,11 +52,10 @@ class LmiState:
         r = c.size
         self.c, self.r, self.rr = c, r, r * r
         self.n_refine, self.row0, self.off = n_refine, row0, off
-        self.n_pred = 1 if predict and r == 2 else 0
-        self.pred_row = row0 + r if self.n_pred else -1
-        """Row of the predicted cut (−1: none)."""
-        self.first_slot = row0 + r + self.n_pred
-        self.n_rows = r + self.n_pred + n_refine
+        self.predicts = predict and r == 2 and n_refine > 0
+        """Whether the block writes this LMI's predicted cut (into a refinement slot)."""
+        self.first_slot = row0 + r
+        self.n_rows = r + n_refine
         self.final_pq: tuple[float, float] | None = None
         """(p, q) of λ_min's eigenvector of M at the last refinement pass (``proj2``)."""
         self.prev_pq: tuple[float, float] | None = None
@@ -79,6 +78,8 @@ class LmiState:
         self.VM = np.zeros((r, r))
         self.ZZ = np.zeros((r, r))
         self.slack = np.zeros(n_refine)
+        self.pred = np.zeros(r * r)
+        """vec(ζζᵀ) of the predicted direction (2×2 LMIs of a predicting block)."""
         self.guard_R = np.zeros((r, r))
         self.small = r == 2
         """Closed-form 2×2 eigen-decompositions on floats (``lmi_small.proj2``)."""
@@ -107,7 +108,7 @@ class LmiLayout(RowBlock):
         gamma: γ_R of α_R(y) = γ_R·y in [1/s] (eq. 25).
         n_refine: Refinement rows per LMI (= most refinement rounds per step).
         tol: Refinement tolerance on λ_min(Ṙ(k̇*) + γ_R R).
-        predict: Whether each 2×2 LMI has a predicted cut (``LmiRows._predict``).
+        predict: Whether each 2×2 LMI gets a predicted cut (``LmiRows._predict``).
     """
 
     soft = True
@@ -121,7 +122,7 @@ class LmiLayout(RowBlock):
         *,
         n_refine: int = DEFAULT_N_REFINE,
         tol: float = DEFAULT_TOL,
-        predict: bool = True,
+        predict: bool = False,
         name: str = "lmi",
     ) -> None:
         """Group LMI constraints into one block.
@@ -131,8 +132,10 @@ class LmiLayout(RowBlock):
             gamma: γ_R > 0 [1/s].
             n_refine: Refinement rows per LMI (≥ 0).
             tol: Refinement tolerance (> 0).
-            predict: Give each 2×2 LMI one more row, the cut along its null direction
-                extrapolated from the last two steps (docs/lmi.md §2; default on).
+            predict: Write each 2×2 LMI's cut along its null direction extrapolated from the
+                last two steps into the refinement slot nearest to it (docs/lmi.md §2). Off
+                by default: it halves the re-solves of the §4.2 replay, but made DAQP cycle
+                on a few steps of randomized campaigns.
             name: Block name.
 
         Raises:
@@ -159,7 +162,7 @@ class LmiLayout(RowBlock):
         self.tol = float(tol)
         self.refine_rounds = n_refine
         self.predict = predict
-        self.n_rows = sum(c.size + n_refine + (predict and c.size == 2) for c in constraints)
+        self.n_rows = sum(c.size + n_refine for c in constraints)
         self.report_names = tuple(
             n for c in constraints
             for n in (*(f"{c.name}.eig{j}" for j in range(c.size)),
@@ -225,8 +228,7 @@ class LmiLayout(RowBlock):
         self._pack_report = struct.Struct(f"{len(self.report_names)}d")
         self._report_out, self._report_bytes = None, self._Z_bytes
         self._pen = np.zeros(self.n_rows)
-        """0 on rows holding a cut, −∞ on predicted and refinement rows never used (added to
-        lo)."""
+        """0 on rows holding a cut, −∞ on refinement slots never used (added to lo)."""
         for s in self._states:
             cs = slice(s.off, s.off + s.rr)
             s.R = self._Rv[cs].reshape(s.r, s.r)
@@ -237,7 +239,7 @@ class LmiLayout(RowBlock):
             self._pen[s.row0 + s.r:s.row0 + s.n_rows] = -INF
             s.Z_slots = self._Z[s.first_slot:s.first_slot + s.n_refine, cs]
             s.M = self._Mv[cs]
-        self._pred_states = [s for s in self._states if s.n_pred]
+        self._pred_states = [s for s in self._states if s.predicts]
         self._n_free = self._n_unused()
         """Rows never used (while > 0, fill adds the −∞ of ``_pen`` to lo)."""
         self._time_varying = any(c.time_varying for c in self.constraints)
@@ -258,10 +260,10 @@ class LmiLayout(RowBlock):
         self._row_views = [(self._Z[i], self._Ak[i]) for i in range(self.n_rows)]
 
     def _n_unused(self) -> int:
-        return sum(s.n_pred + s.n_refine for s in self._states)
+        return sum(s.n_refine for s in self._states)
 
     def reset(self) -> None:
-        """Drop the kept and predicted cuts (their rows return to −∞ with the filter's reset)."""
+        """Drop the kept cuts (their rows return to −∞ with the filter's reset)."""
         self._n_free = self._n_unused()
         for s in self._states:
             s.used = s.filled = 0
