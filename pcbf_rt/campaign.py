@@ -245,9 +245,11 @@ def main(argv: list[str] | None = None) -> int:
                "wall_s": round(time.perf_counter() - t0, 1)}
     print(json.dumps(summary))
     if args.json:
+        from pcbf_rt.bench.machine import describe
+
         with open(args.json, "w") as fh:
-            json.dump({"summary": summary, "worst_h": worst, "failures": failures[:100]}, fh,
-                      indent=1)
+            json.dump({"summary": summary, "machine": describe(), "worst_h": worst,
+                       "failures": failures[:100]}, fh, indent=1)
     return 1 if failures else 0
 
 

@@ -7,6 +7,8 @@ LMI example, every run: λ_min(R_i) ≥ −1e-12, |x1| ≤ 1, |u| ≤ 1, no rela
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -52,7 +54,14 @@ def test_every_leader_kind_is_covered(kind: str) -> None:
 
 
 @pytest.mark.parametrize("model", ["acc", "lmi"])
-def test_campaign_command(model: str, capsys) -> None:
-    assert main(["--model", model, "--runs", "3", "--seed", "3"]) == 0
+def test_campaign_command(model: str, capsys, tmp_path) -> None:
+    """The command prints its summary and writes it with the machine and every version."""
+    path = tmp_path / "campaign.json"
+    assert main(["--model", model, "--runs", "3", "--seed", "3", "--json", str(path)]) == 0
     out = capsys.readouterr().out
     assert '"runs": 3' in out and '"failures": 0' in out
+    rec = json.loads(path.read_text())
+    assert rec["summary"]["runs"] == 3 and rec["failures"] == []
+    machine = rec["machine"]
+    assert machine["cores"] and machine["python"] and machine["cpu_model"]
+    assert machine["versions"]["daqp"] and machine["versions"]["numpy"]
