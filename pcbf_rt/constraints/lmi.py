@@ -119,10 +119,10 @@ class LmiRows(LmiLayout):
 
     def _fill_floats(self, ks: list[float], t: float) -> None:
         """R, ∂R/∂k and rhs of every (2×2) LMI from ``evaluate2``, in one write; eigen-cuts."""
-        Zb, g, n2 = self._Z_bytes, self.gamma, self._n2
+        g, n2 = self.gamma, self._n2
         Rs: list[float] = []
         Ds: list[float] = []
-        for s, evaluate2, pack_eig, at, ef in self._float_plan:
+        for s, evaluate2 in self._float_plan:
             try:
                 v = evaluate2(ks, t)
             except ModelError:
@@ -140,10 +140,7 @@ class LmiRows(LmiLayout):
             Ds += d12
             Ds += d12
             Ds += v[5::3]
-            ef[0], ef[1], p, q = proj2(r11, r12, r22)
-            # rows ξ_min, ξ_max of Z (the padding zeroes the other LMIs' columns of these
-            # two rows, which are zero: Z is block-diagonal)
-            pack_eig(Zb, at, 0.5 - p, -q, -q, 0.5 + p, 0.5 + p, q, q, 0.5 - p)
+            self._eigen_cuts2(s, r11, r12, r22)
             s.used = 0
             s.lam_at = (None, 0.0)
         self._rhs_l = rhs = [-g * r for r in Rs]
@@ -162,17 +159,11 @@ class LmiRows(LmiLayout):
         data = self._data
         if not math.isfinite(float(np.dot(data, data))) and not np.isfinite(data).all():
             self._name_bad()
-        Zf, C = self._Zf, self._C
         Rl = self._Rv.tolist() if self._any_small else []
         for s in self._states:
             if s.small:
                 o = s.off
-                l0, l1, p, q = proj2(Rl[o], Rl[o + 1], Rl[o + 3])
-                s.eig_f[0], s.eig_f[1] = l0, l1
-                i = s.row0 * C + o
-                Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = 0.5 - p, -q, -q, 0.5 + p
-                i += C
-                Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = 0.5 + p, q, q, 0.5 - p
+                self._eigen_cuts2(s, Rl[o], Rl[o + 1], Rl[o + 3])
             else:
                 sym_eig(s.R, s.eig, s.V)
                 V = s.V
@@ -186,6 +177,17 @@ class LmiRows(LmiLayout):
             rhs -= self._dRtv
         if self._any_small:
             self._rhs_l = rhs.tolist()
+
+    def _eigen_cuts2(self, s: LmiState, r11: float, r12: float, r22: float) -> None:
+        """A 2×2 LMI's eigenvalues and its two eigen-cut rows of Z (ξ_min, then ξ_max).
+
+        One struct write; its padding zeroes the other LMIs' columns of these two rows, which
+        are zero (Z is block-diagonal).
+        """
+        ef = s.eig_f
+        ef[0], ef[1], p, q = proj2(r11, r12, r22)
+        s.pack_eig.pack_into(self._Z_bytes, s.eig_rows_at, 0.5 - p, -q, -q, 0.5 + p,
+                             0.5 + p, q, q, 0.5 - p)
 
     def _name_bad(self) -> None:
         """Raise ModelError naming the first LMI whose R, ∂R/∂k or ∂R/∂t is not finite."""
@@ -246,7 +248,8 @@ class LmiRows(LmiLayout):
             if s.small:
                 o = s.off
                 lam, _, p, q = proj2(Ml[o], Ml[o + 1], Ml[o + 3])
-                s.final_pq = (p, q)
+                if s.predicts:
+                    s.final_pq = (p, q)
             else:
                 lam = self._lam_min(s, Ml)
             s.lam_at = (kd, lam)

@@ -246,8 +246,7 @@ class LmiLayout(RowBlock):
         self._any_small = any(s.small for s in self._states)
         self._floats = all(s.floats for s in self._states)
         """Every LMI is 2×2, time-invariant and offers ``evaluate2``: fill on floats."""
-        self._float_plan = [(s, s.c.evaluate2, s.pack_eig.pack_into, s.eig_rows_at, s.eig_f)
-                            for s in self._states] if self._floats else []
+        self._float_plan = [(s, s.c.evaluate2) for s in self._states] if self._floats else []
         return mask
 
     def bind(self, A: FloatArray, lo: FloatArray, hi: FloatArray) -> None:
