@@ -316,9 +316,8 @@ class SafetyFilter(KStep):
         iterations = backend.iterations
         solves = 1
         if qp_status is QpStatus.SOLVED and refining:
-            if ctx.z is not backend.z:
-                if ctx.z is not backend.z:
-                    np.copyto(ctx.z, backend.z)
+            if ctx.z is not backend.z:  # blocks read the answer from ctx.z (see _share_z)
+                np.copyto(ctx.z, backend.z)
             for _ in range(self.max_refine_rounds):
                 changed = False
                 for block in self._refining:
@@ -330,7 +329,8 @@ class SafetyFilter(KStep):
                 solves += 1
                 if qp_status is not QpStatus.SOLVED:
                     break
-                np.copyto(ctx.z, backend.z)
+                if ctx.z is not backend.z:
+                    np.copyto(ctx.z, backend.z)
             if qp_status is QpStatus.SOLVED:  # the answer kept, against every row
                 qp_status = backend.verify()
         error = backend.error
