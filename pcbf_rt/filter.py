@@ -129,6 +129,9 @@ class SafetyFilter(KStep):
         self._snap = snap = np.zeros(spec.size)
         self._u_slice = spec.u
         self._z_view = snap[:self.layout.n_z]
+        self._z_view_bytes = self._z_view.data.cast("B")
+        self._z_src: FloatArray | None = None  # the backend's buffer while shared (_share_z)
+        self._z_src_bytes = self._z_view_bytes
         self._kdot_view = snap[spec.kdot]
         self.barrier.use_buffers(snap[spec.pieces], snap[spec.imposed])
         self.rho_rows.use_buffer(snap[spec.rho])
@@ -164,6 +167,7 @@ class SafetyFilter(KStep):
         self._ctx = ctx = StepContext(self.layout, self.dt)
         self._share_z()
         self._bind_k_step(space, snap[spec.k], snap[spec.k_next])
+        self._k_bytes = self._k.data.cast("B")  # k ← k⁺ as one byte copy (both in the snapshot)
         self._k[:] = problem.check_k(problem.k0 if k0 is None else k0, "k0")
         ctx.k = self._k  # the step's k is read in place (never written by blocks)
         self._uref = np.zeros(problem.n_u)
@@ -244,6 +248,8 @@ class SafetyFilter(KStep):
         z = self.backend.z
         if isinstance(z, np.ndarray) and z.shape == (self.layout.n_z,) and z.dtype == np.float64:
             self._ctx.z = z
+            if z.flags.c_contiguous:  # the record's copy of z as one byte copy
+                self._z_src, self._z_src_bytes = z, z.data.cast("B")
 
     # --------------------------------------------------------------- checking
     def record_phases(self, marks: list[int] | None) -> None:
@@ -355,7 +361,10 @@ class SafetyFilter(KStep):
                 np.copyto(ctx.z, z)
             for block, view in zip(self._reporting, self._report_views, strict=True):
                 block.report(view)
-        self._z_view[:] = z
+        if z is self._z_src:
+            self._z_view_bytes[:] = self._z_src_bytes
+        else:
+            self._z_view[:] = z
         scale = self._advance_k(self._kdot_view, tf)
         if marks is not None:
             marks.append(time.perf_counter_ns())
@@ -364,7 +373,7 @@ class SafetyFilter(KStep):
         record = _tuple_new(StepRecord, (tf, data, self._spec, status, qp_status,
                                          self.barrier.h, slack, iterations, solves,
                                          solve_time, scale, error, missed))
-        np.copyto(self._k, self._k_next)
+        self._k_bytes[:] = self._k_next_bytes
         self._t_last = tf
         self.last = record
         if marks is not None:
