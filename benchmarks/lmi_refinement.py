@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 
 import numpy as np
 
 from pcbf_rt import SafetyFilter, SolverOptions
+from pcbf_rt.bench.machine import describe
 from pcbf_rt.models import lmi
 from pcbf_rt.sdp import exact_filter
 
@@ -76,10 +76,8 @@ def main() -> None:
     ap.add_argument("--json", default="")
     args = ap.parse_args()
     dt = args.dt
-    results: dict = {"machine": {"python": platform.python_version(),
-                                 "processor": platform.processor() or platform.machine(),
-                                 "system": platform.platform()}, "dt": dt, "runs": []}
-    print(f"# dt = {dt}; {results['machine']['system']}")
+    results: dict = {"machine": describe(), "dt": dt, "runs": []}
+    print(f"# dt = {dt}; {results['machine']['platform']}")
     print(f"{'setting':11s} {'solver':16s} {'rms':>7s} {'minλ':>9s} {'min h':>9s} "
           f"{'max|x1|':>8s} {'rlx':>4s} {'cuts':>5s} {'max':>4s} "
           f"{'p50µs':>7s} {'p90µs':>7s} {'p99µs':>7s} {'max|u−u_SDP|':>13s}")

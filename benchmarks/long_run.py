@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import gc
 import json
-import platform
 import sys
 import time
 import tracemalloc
@@ -23,6 +22,7 @@ import tracemalloc
 import numpy as np
 
 from pcbf_rt import SafetyFilter
+from pcbf_rt.bench.machine import describe
 from pcbf_rt.models import acc
 from pcbf_rt.signals import SinusoidRamp
 
@@ -88,8 +88,7 @@ def run(calls: int, backend: str = "daqp", window: int = 10_000) -> dict:
         "traced_peak": peak, "growth_bytes": end - marks["base"],
         "p50_first_us": float(np.median(first) / 1e3), "p50_last_us": float(np.median(last) / 1e3),
         "k_abs_error_vs_extended": k_err, "k_final": k_final, "min_rho": state["min_rho"],
-        "t_final": calls * dt, "python": platform.python_version(),
-        "machine": platform.machine(), "processor": platform.processor(),
+        "t_final": calls * dt, "machine": describe(),
     }
 
 

@@ -14,13 +14,14 @@ import argparse
 import gc
 import json
 import os
-import platform
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from pcbf_rt import config
+from pcbf_rt.bench.machine import describe, load_average
+from pcbf_rt.bench.report import machine_lines
 
 ROOT = Path(__file__).resolve().parents[1]
 BACKENDS = ("daqp", "osqp", "proxsuite", "piqp")
@@ -56,11 +57,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.pin is not None:
         os.sched_setaffinity(0, {args.pin})
     gc.disable()
+    machine = describe()  # CPU, cores, Python, NumPy/BLAS, solver versions, git, load
     rows = [measure(p, b, args.repeat) for p in sorted((ROOT / "configs").glob("*.toml"))
             for b in BACKENDS]
-    machine = {"processor": platform.processor() or platform.machine(),
-               "cores": os.cpu_count(), "python": platform.python_version(),
-               "load_average": os.getloadavg()}
+    machine["load_average_end"] = load_average()
     lines = ["| config | backend | p50 µs | max µs | max/p50 | worst step (iterations, status) "
              "| relaxed steps |", "|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -75,7 +75,8 @@ def main(argv: list[str] | None = None) -> int:
         Path(args.json).write_text(json.dumps({"machine": machine, "results": rows}, indent=1))
     if args.markdown:
         Path(args.markdown).write_text(
-            f"# Worst solver call vs median per shipped scenario\n\nMachine: {machine}\n\n"
+            "# Worst solver call vs median per shipped scenario\n\n"
+            + "\n".join(machine_lines(machine)) + "\n\n"
             f"Per step the smallest solver time over {args.repeat} replays (GC off).\n\n"
             + table + "\n")
     return 0

@@ -8,6 +8,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 import long_run
@@ -21,3 +23,7 @@ def test_ten_thousand_calls_no_growth_no_drift_in_k() -> None:
     assert out["growth_bytes"] < 16_000, out
     # k after 10^4 retraction steps matches an extended-precision replay to rounding level
     assert out["k_abs_error_vs_extended"] < 1e-9, out
+    # the results file records the machine and every version (results-file standard)
+    machine = out["machine"]
+    assert machine["cores"] >= 1 and machine["cpu_model"], machine
+    assert machine["versions"]["daqp"] and machine["blas"]["numpy"] == np.__version__, machine

@@ -229,7 +229,15 @@ def summary_table(results: list[dict[str, Any]]) -> list[str]:
 
 
 def _machine_lines(doc: dict[str, Any]) -> list[str]:
-    m = doc["machine"]
+    return [*machine_lines(doc["machine"]), _code_line(doc)]
+
+
+def machine_lines(m: dict[str, Any]) -> list[str]:
+    """Markdown bullet lines for a :func:`pcbf_rt.bench.machine.describe` record.
+
+    Args:
+        m: The ``machine`` object (CPU, cores, Python, NumPy/BLAS, versions, git, load).
+    """
     blas = m.get("blas", {}).get("blas") or {}
     ver = ", ".join(f"{k} {v}" for k, v in m["versions"].items() if v)
     env = ", ".join(f"{k}={v}" for k, v in m["env"].items() if v is not None) or "none set"
@@ -243,7 +251,7 @@ def _machine_lines(doc: dict[str, Any]) -> list[str]:
             f"- environment: {env}",
             f"- git: {git.get('commit')} (tracked files modified: {git.get('dirty')})",
             f"- load average (1, 5, 15 min): start {m.get('load_average_start')}, end "
-            f"{m.get('load_average_end')}", _code_line(doc)]
+            f"{m.get('load_average_end')}"]
 
 
 def _code_line(doc: dict[str, Any]) -> str:
