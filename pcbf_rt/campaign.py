@@ -217,6 +217,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backend", default="daqp")
     ap.add_argument("--json", default=None, help="write the summary (and failures) here")
     args = ap.parse_args(argv)
+    from pcbf_rt.bench.machine import describe, load_average
+
+    machine = describe()  # at the start: the code and git state the runs use
     rng = np.random.default_rng(args.seed)
     t0 = time.perf_counter()
     samples, failures, worst = 0, [], None
@@ -245,10 +248,9 @@ def main(argv: list[str] | None = None) -> int:
                "wall_s": round(time.perf_counter() - t0, 1)}
     print(json.dumps(summary))
     if args.json:
-        from pcbf_rt.bench.machine import describe
-
+        machine["load_average_end"] = load_average()
         with open(args.json, "w") as fh:
-            json.dump({"summary": summary, "machine": describe(), "worst_h": worst,
+            json.dump({"summary": summary, "machine": machine, "worst_h": worst,
                        "failures": failures[:100]}, fh, indent=1)
     return 1 if failures else 0
 

@@ -65,3 +65,6 @@ def test_campaign_command(model: str, capsys, tmp_path) -> None:
     machine = rec["machine"]
     assert machine["cores"] and machine["python"] and machine["cpu_model"]
     assert machine["versions"]["daqp"] and machine["versions"]["numpy"]
+    # taken when the runs start (git state of the code that ran), load also at the end
+    assert set(machine["git"]) == {"commit", "dirty"}
+    assert len(machine["load_average_start"]) == len(machine["load_average_end"]) == 3
