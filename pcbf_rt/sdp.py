@@ -42,8 +42,10 @@ from pcbf_rt.problem import Problem
 SOLVERS = ("clarabel", "cvxpy-clarabel", "cvxpy-scs")
 """Exact-SDP solvers."""
 ALMOST_TOL = 1e-7
-"""Clarabel's "AlmostSolved" (reduced tolerances) is accepted when every LMI holds to this;
-at eps = 1e-9 it happened on 1 of 2,500 steps of a dt = 1e-3 replay."""
+"""Clarabel's "AlmostSolved" (reduced tolerances; cvxpy's "optimal_inaccurate") is accepted
+when every LMI holds to this; at eps = 1e-9 it happened on 1 of 2,500 steps of a dt = 1e-3
+replay (native route) and on 1 of 250 steps of the dt = 1e-2 replay through cvxpy + Clarabel,
+which then fell back to the relaxation (max |u − u_SDP| 2.6e-2 on that step)."""
 MIN_EPS = 1e-9
 """Tightest tolerance used: at 1e-10 Clarabel stalled (50+ iterations, wrong or failed
 answers) on 1 of 250 steps of the §4.2 replay."""
@@ -305,8 +307,12 @@ class SdpBackend(Backend):
         self._cp_problem.solve(**kwargs)
         status = self._cp_problem.status
         self.iterations = int(self._cp_problem.solver_stats.num_iters or 0)
-        if status == cp.OPTIMAL and self._cp_z.value is not None:
-            self.z[:] = self._cp_z.value
+        z = self._cp_z.value
+        # "optimal_inaccurate" (Clarabel's AlmostSolved, SCS's reduced accuracy) is accepted
+        # as on the native route: when every LMI holds to ALMOST_TOL (rows: base verify)
+        if z is not None and (status == cp.OPTIMAL or (status == cp.OPTIMAL_INACCURATE
+                                                        and self._psd_ok(np.asarray(z)))):
+            self.z[:] = z
             return QpStatus.SOLVED
         if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
             return QpStatus.INFEASIBLE

@@ -162,3 +162,17 @@ def test_sdp_backend_errors() -> None:
         SdpBackend("mosek")
     with pytest.raises(ProblemError):
         exact_filter(acc.make_problem(acc.SCENARIOS["stopped_leader"].leader), 0.01)
+
+
+def test_cvxpy_route_accepts_an_inaccurate_answer_that_keeps_every_lmi() -> None:
+    """On the default §4.2 replay at dt = 1e-2 cvxpy + Clarabel reports "optimal_inaccurate"
+    on one step (measured; its answer keeps every LMI to ALMOST_TOL). Like Clarabel's own
+    "AlmostSolved" on the native route, the step is accepted, not relaxed: every step is
+    optimal and the closed loop equals the native route's to the solvers' accuracy (measured
+    max |Δu| 1.2e-6; 2.6e-2 when that step was relaxed)."""
+    trajs = {s: simulate(exact_filter(lmi.make_problem(), 0.01, solver=s), lmi.X0,
+                         lmi.HORIZON, lmi.reference().value)
+             for s in ("clarabel", "cvxpy-clarabel")}
+    for traj in trajs.values():
+        assert traj.status.count("optimal") == traj.steps
+    assert np.nanmax(np.abs(trajs["clarabel"].u - trajs["cvxpy-clarabel"].u)) < 1e-5
