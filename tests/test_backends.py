@@ -6,8 +6,11 @@ linear algebra; the QP being strictly convex, that point is the unique solution.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
+import scipy.sparse as sp
 from conftest import BACKENDS
 from reference_qp import solve_reference_near
 
@@ -93,3 +96,36 @@ def test_qpsolvers_backend_matches_daqp(name: str) -> None:
             # clarabel/osqp through qpsolvers run from scratch at default-ish accuracy
             assert abs(u_gen[0] - u_ref[0]) <= 1e-5, (i, u_gen, u_ref)
         x = rk4_step(lambda t, x, u: problem.xdot(x, u), t, x, u_ref, 0.01)
+
+
+def test_daqp_inexact_optimum_is_accepted_through_the_row_check() -> None:
+    """A recorded slack relaxation (44 variables, 78 rows: the §4.2 example with μ = 0.001 at
+    dt = 1e-3, the step where OSQP's answer missed an LMI cut) on which DAQP 0.11 cycles and
+    returns exit flag 4, DAQP_EXIT_OPTIMAL_INEXACT. Mapped to an error before, it made the
+    relaxation fail (InfeasibleError). The backend now accepts it because its answer holds
+    every row to verify_tol, and the point is the optimum: cost within 1e-4 (relative) of
+    Clarabel's interior-point answer (measured 9e-6 — DAQP stops at the rounding level after
+    cycling, Clarabel at a 1e-8 gap)."""
+    import qpsolvers
+
+    from pcbf_rt.compiler import QpData
+
+    data = np.load(Path(__file__).with_name("data") / "daqp_inexact_slack_qp.npz")
+    qp = QpData(data["P"], np.ones(data["A"].shape, dtype=bool))
+    for name in ("q", "A", "lo", "hi"):
+        getattr(qp, name)[...] = data[name]
+    backend = make_backend("daqp")
+    backend.setup(qp)
+    assert backend.solve() is QpStatus.SOLVED, backend.error
+    z = backend.z
+    Az, tol = qp.A @ z, SolverOptions().verify_tol  # the backend's acceptance test
+    assert np.all(Az >= qp.lo - tol * (1 + np.abs(qp.lo)))
+    assert np.all(Az <= qp.hi + tol * (1 + np.abs(qp.hi)))
+    lo_rows, hi_rows = np.isfinite(qp.lo), np.isfinite(qp.hi)
+    G = np.vstack([-qp.A[lo_rows], qp.A[hi_rows]])
+    h = np.concatenate([-qp.lo[lo_rows], qp.hi[hi_rows]])
+    ref = qpsolvers.solve_qp(sp.csc_matrix(qp.P), qp.q, sp.csc_matrix(G), h, solver="clarabel")
+    assert ref is not None
+    cost = float(0.5 * z @ qp.P @ z + qp.q @ z)
+    ref_cost = float(0.5 * ref @ qp.P @ ref + qp.q @ ref)
+    assert abs(cost - ref_cost) <= 1e-4 * abs(ref_cost), (cost, ref_cost)

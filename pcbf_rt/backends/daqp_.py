@@ -17,8 +17,12 @@ _PRIMAL_TOL = 1e-8
 """1e-9 made DAQP cycle (exit −2) on the nearly parallel LMI refinement cuts; 1e-8 solved the
 same QPs (measured, docs/lmi.md)."""
 
-# DAQP exit flags (daqp/include/constants.h).
-_STATUS = {1: QpStatus.SOLVED, 2: QpStatus.SOLVED, -1: QpStatus.INFEASIBLE,
+# DAQP exit flags (daqp/include/constants.h). 4 (DAQP_EXIT_OPTIMAL_INEXACT): optimal, found
+# after cycling with the rounding level as the add tolerance, a hard row possibly missed by more
+# than primal_tol — accepted only through the answer check against every row (verify_tol), which
+# every kept answer passes (``Backend.solve`` / ``verify``). Measured: the slack relaxation of an
+# OSQP step that failed (§4.2, μ = 0.001, dt = 1e-3) returned 4 and was reported as an error.
+_STATUS = {1: QpStatus.SOLVED, 2: QpStatus.SOLVED, 4: QpStatus.SOLVED, -1: QpStatus.INFEASIBLE,
            -2: QpStatus.ERROR, -3: QpStatus.ERROR, -4: QpStatus.MAX_ITER,
            -5: QpStatus.ERROR, -6: QpStatus.ERROR, -7: QpStatus.TIME_LIMIT}
 
