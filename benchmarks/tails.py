@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
         Path(args.markdown).write_text(
             "# Worst solver call vs median per shipped scenario\n\n"
             + "\n".join(machine_lines(machine)) + "\n\n"
-            f"Per step the smallest solver time over {args.repeat} replays (GC off).\n\n"
+            + f"Per step the smallest solver time over {args.repeat} replays (GC off).\n\n"
             + table + "\n")
     return 0
 

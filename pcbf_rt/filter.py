@@ -167,7 +167,6 @@ class SafetyFilter(KStep):
         self._ctx = ctx = StepContext(self.layout, self.dt)
         self._share_z()
         self._bind_k_step(space, snap[spec.k], snap[spec.k_next])
-        self._k_bytes = self._k.data.cast("B")  # k ← k⁺ as one byte copy (both in the snapshot)
         self._k[:] = problem.check_k(problem.k0 if k0 is None else k0, "k0")
         ctx.k = self._k  # the step's k is read in place (never written by blocks)
         self._uref = np.zeros(problem.n_u)
@@ -345,10 +344,8 @@ class SafetyFilter(KStep):
         if qp_status is QpStatus.SOLVED:
             z = backend.z
             status = StepStatus.OPTIMAL
-            z_in_ctx = refining  # the refinement loop copied every solution into ctx.z
         else:
             z, slack, extra, status = self.fallback.solve(tf, qp_status, error)
-            z_in_ctx = False
             iterations += extra
             solves += 1
         solve_time = _clock() - t0
@@ -357,7 +354,7 @@ class SafetyFilter(KStep):
             marks.append(time.perf_counter_ns())
 
         if self._reporting:
-            if not z_in_ctx:
+            if ctx.z is not z:  # shared with the backend (_share_z): already the answer
                 np.copyto(ctx.z, z)
             for block, view in zip(self._reporting, self._report_views, strict=True):
                 block.report(view)

@@ -43,7 +43,8 @@ class KStep:
         self._retract_floats: Callable[[list[float], list[float]], list[float]] | None = (
             getattr(space, "retract_floats", None))
         self._k, self._k_next = k, k_next
-        self._k_next_bytes = k_next.data.cast("B")
+        self._k_bytes, self._k_next_bytes = k.data.cast("B"), k_next.data.cast("B")
+        """Byte views: k⁺ is packed into k_next, and k ← k⁺ is one byte copy."""
         self._pack_k = struct.Struct(f"{space.dim}d").pack_into
         """Writes retract_floats' k⁺ into k_next (one call; it raises on a wrong length)."""
         self._dk = np.zeros(space.tangent_dim)
