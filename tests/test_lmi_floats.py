@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from lmi_rows import rows_after
 
@@ -102,6 +102,8 @@ def test_lmi_replay_is_identical_on_the_float_and_the_array_path() -> None:
 @settings(max_examples=300, deadline=None)
 @given(st.floats(-1e3, 1e3), st.floats(-1e3, 1e3), st.floats(-1e3, 1e3),
        st.sampled_from([1.0, 1e-9, 0.0]))
+@example(-0.0, 0.0, 0.0, 1.0)  # found by this test: eig2's basis for −0·I is (e2, e1)
+@example(-0.0, -0.0, 0.0, 1.0)
 def test_proj2_gives_eig2s_eigenvalues_and_eigenvector_outer_products(
         a: float, b: float, d: float, off_scale: float) -> None:
     """λ_min, λ_max are eig2's exactly (same formula); vec(ξξᵀ) of both eigenvectors agree

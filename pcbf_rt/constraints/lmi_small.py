@@ -43,7 +43,8 @@ def proj2(m11: float, m12: float, m22: float) -> tuple[float, float, float, floa
     With the eigenvectors of :func:`eig2`, vec(ξ_min ξ_minᵀ) = (½ − p, −q, −q, ½ + p) and
     vec(ξ_max ξ_maxᵀ) = (½ + p, q, q, ½ − p), where (p, q) = (m11 − m22, 2·m12) / (4·rad) =
     (cos 2θ, sin 2θ)/2 (the projector (M − λ_min I)/(λ_max − λ_min) written out). A multiple
-    of I (rad = 0) gets eig2's basis, θ = 0.
+    of I (rad = 0) gets eig2's basis: θ = ½·atan2(±0, half) is 0 for half = +0 and ±π/2 for
+    half = −0 (e.g. m11 = −0.0, m22 = 0.0), i.e. p = ±½ by the sign of half.
 
     Returns:
         (λ_min, λ_max, p, q).
@@ -52,4 +53,4 @@ def proj2(m11: float, m12: float, m22: float) -> tuple[float, float, float, floa
     rad = math.hypot(half, m12)
     if rad > 0.0:
         return mean - rad, mean + rad, 0.5 * (half / rad), 0.5 * (m12 / rad)
-    return mean, mean, 0.5, 0.0
+    return mean, mean, math.copysign(0.5, half), 0.0
