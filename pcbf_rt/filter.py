@@ -161,6 +161,7 @@ class SafetyFilter(KStep):
             self.backend = make_backend(backend, solver_options)
             self.backend_name = backend
         self.backend.setup(self.qp)
+        self._bind_guard(self.backend.row_tol)
         qp = self.qp  # the buffers as compiled: reset() restores them before a new setup
         self._qp_initial = (qp.A.copy(), qp.lo.copy(), qp.hi.copy(), qp.q.copy())
         self.fallback = Fallback(self.qp, self.policy, fallback_backend, solver_options)
@@ -187,6 +188,7 @@ class SafetyFilter(KStep):
     def guard(self, on: bool) -> None:
         self._guard = bool(on)
         self._check_guard = self._guard and bool(self._guarded)
+        self._forget_margins()
 
     @property
     def blocks(self) -> tuple[RowBlock, ...]:
@@ -228,6 +230,7 @@ class SafetyFilter(KStep):
         self._k_next[:] = k
         self._t_last = -math.inf
         self.last = None
+        self._forget_margins()
         for block in self.qp.blocks:
             block.reset()
         for buf, initial in zip((self.qp.A, self.qp.lo, self.qp.hi, self.qp.q),
@@ -371,6 +374,8 @@ class SafetyFilter(KStep):
                                          self.barrier.h, slack, iterations, solves,
                                          solve_time, scale, error, missed))
         self._k_bytes[:] = self._k_next_bytes
+        if self._check_guard:
+            self._commit_margins()
         self._t_last = tf
         self.last = record
         if marks is not None:

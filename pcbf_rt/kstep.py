@@ -2,8 +2,20 @@
 
 :class:`KStep` is a part of :class:`pcbf_rt.filter.SafetyFilter`: after the solve the filter
 advances the parameter along the chosen k̇ and, if some block has a guard margin (ρ_i ≥ 0,
-λ_min(R_i) ≥ 0), halves the step until every margin at k⁺ is ≥ −GUARD_TOL, so every parameter
+λ_min(R_i) ≥ 0), halves the step until every margin at k⁺ passes, so every parameter
 constraint holds at every sample by construction.
+
+A block's margin m(k⁺) passes if m(k⁺) ≥ min(0, m(k)) − τ with τ = GUARD_TOL + dt·row_tol
+(``Backend.row_tol``, the solver's own feasibility tolerance): the guard is for what the
+continuous-time rows cannot see — the curvature of ρ or λ_min(R) along the Euler step — not for
+a decrease that the rows' accuracy already explains, because backtracking shrinks the barrier's
+k-terms too. Measured before τ had the dt·row_tol term (ProxSuite, adaptive-cruise campaign
+run 114 of seed 7): ρ3 = v_max − v0 sat at 0 and each ProxSuite answer, within its 1e-9
+tolerance, moved it by ≈ −9e-13; the guard halved 11 steps (down to 1/512) and h0 fell to
+−0.031 (allowance −1e-3), where DAQP on the same case kept h0 ≥ 3.2e-3. Margins at k below 0
+(within the tolerance) are not made to recover by the guard — halving cannot raise a
+time-invariant margin above its value at k — so the threshold follows them; the rows, which
+ask ρ̇ ≥ −α(ρ) > 0 there, pull them back.
 """
 
 from __future__ import annotations
@@ -18,9 +30,10 @@ from pcbf_rt.constraints.base import FloatArray, RowBlock, StepContext, flat_vie
 
 _GUARD_HALVINGS = 30
 GUARD_TOL = 1e-12
-"""Margins above −GUARD_TOL pass the guard: rounding of ρ = 0 (e.g. d − p0 − ½v0² at a few
-metres, ulp ≈ 1e-15) must not halve a step whose barrier rows counted on the full k̇
-(measured: a start exactly on ρ1 = 0 had its first step halved and h0 fell to −4e-4)."""
+"""Rounding allowance of the guard: rounding of ρ = 0 (e.g. d − p0 − ½v0² at a few metres,
+ulp ≈ 1e-15) must not halve a step whose barrier rows counted on the full k̇ (measured: a
+start exactly on ρ1 = 0 had its first step halved and h0 fell to −4e-4). The guard's
+tolerance adds dt·row_tol for the solver's accuracy (module doc)."""
 
 
 class KStep:
@@ -30,6 +43,9 @@ class KStep:
     _ctx: StepContext
     _check_guard: bool
     _guarded: Sequence[RowBlock]
+    _guard_tau: float = GUARD_TOL
+    _guard_at: list[float]
+    _guard_next: list[float]
 
     def _bind_k_step(self, space: Any, k: FloatArray, k_next: FloatArray) -> None:
         """Keep views of k and k⁺ (the record snapshot's) and the retraction's fast paths.
@@ -49,6 +65,27 @@ class KStep:
         """Writes retract_floats' k⁺ into k_next (one call; it raises on a wrong length)."""
         self._dk = np.zeros(space.tangent_dim)
         self._dk_flat = flat_view(self._dk)
+
+    @property
+    def guard_tol(self) -> float:
+        """The guard's tolerance τ = GUARD_TOL + dt·row_tol (constraint units, module doc).
+
+        A margin passes at k⁺ if it is ≥ min(0, its value at k) − τ.
+        """
+        return self._guard_tau
+
+    def _bind_guard(self, row_tol: float) -> None:
+        """The guard's tolerance τ = GUARD_TOL + dt·row_tol for a solver of that row accuracy."""
+        self._guard_tau = GUARD_TOL + self.dt * row_tol
+
+    def _forget_margins(self) -> None:
+        """No margins known at k (a fresh start): each must pass m(k⁺) ≥ −τ."""
+        n = len(self._guarded)
+        self._guard_at, self._guard_next = [0.0] * n, [0.0] * n
+
+    def _commit_margins(self) -> None:
+        """After k ← k⁺: the accepted margins at k⁺ become those at k."""
+        self._guard_at, self._guard_next = self._guard_next, self._guard_at
 
     def _advance_k(self, kdot: FloatArray, t: float) -> float:
         """k_next = retract(k, s·dt·k̇) with the largest s ∈ {1, ½, ¼, …, 0} keeping ρ ≥ 0.
@@ -75,10 +112,17 @@ class KStep:
         self._retract(self._k, self._dk, self._k_next)
 
     def _guard_holds(self, t_next: float) -> bool:
-        """Whether every guarded block's margin at (k_next, t_next) is ≥ −GUARD_TOL."""
-        for block in self._guarded:
-            if block.guard_margin(self._k_next, t_next) < -GUARD_TOL:
+        """Whether every guarded block's margin at (k_next, t_next) is ≥ min(0, m(k)) − τ.
+
+        The margins are kept in ``_guard_next`` (the filter commits them with k ← k⁺).
+        """
+        k_next, tau, at, nxt = self._k_next, self._guard_tau, self._guard_at, self._guard_next
+        for i, block in enumerate(self._guarded):
+            m = block.guard_margin(k_next, t_next)
+            a = at[i]
+            if not m >= (a if a < 0.0 else 0.0) - tau:  # NaN fails too
                 return False
+            nxt[i] = m
         return True
 
     def _backtrack(self, kdot: FloatArray, kd: list[float], t_next: float) -> float:
@@ -91,5 +135,6 @@ class KStep:
                 return scale
             scale *= 0.5
         self._k_next[:] = self._k
+        self._guard_next[:] = self._guard_at  # k⁺ = k: its margins stay
         kdot *= 0.0
         return 0.0

@@ -178,7 +178,10 @@ def test_infeasible_step_slack_policy_reports_the_relaxation() -> None:
     assert u[0] == pytest.approx(-1.0, abs=1e-7)  # the best it can do: brake fully
     # the barrier row −u + k̇ ≥ 10 with u ≥ −1 and k̇ ≤ ρ-row bound 0: slack ≈ 9
     assert rec.slack == pytest.approx(9.0, abs=1e-5)
-    assert rec.k_next[0] <= 2.0  # the parameter constraint k ≤ 2 still holds
+    # the parameter constraint k ≤ 2 still holds, to the guard's tolerance: DAQP may miss
+    # the ρ row by its primal tolerance (measured k⁺ − 2 = 8.4e-11 = dt·8.4e-9)
+    assert flt.guard_tol == pytest.approx(1e-12 + 0.01 * 1e-8)
+    assert rec.k_next[0] - 2.0 <= flt.guard_tol
 
 
 def test_unknown_policy_lists_allowed() -> None:
@@ -206,9 +209,11 @@ def test_sample_exact_guard_keeps_rho_nonnegative(guard: bool) -> None:
     flt = SafetyFilter(_guard_problem(), dt=0.2, guard=guard)
     traj = simulate(flt, [0.0], 6.0, lambda t: 1.0)
     if guard:
-        # k settles on ρ = 0, where rounding alone moves ρ by ~1e-13 either way: the guard
-        # accepts margins above −GUARD_TOL rather than halving steps for rounding noise
-        assert traj.rho.min() >= -GUARD_TOL
+        # k settles on ρ = 0, where rounding and the solver's row accuracy move ρ a little
+        # either way: the guard accepts margins above −τ (τ = GUARD_TOL + dt·row_tol, here
+        # 2e-9; measured ±6.1e-10 with α_ρ·dt = 2) rather than halving steps for them
+        assert flt.guard_tol == pytest.approx(GUARD_TOL + 0.2 * 1e-8)
+        assert traj.rho.min() >= -flt.guard_tol
         assert np.any(traj.guard_scale[:-1] < 1.0)  # it had to act
     else:  # the Euler k-step alone crosses ρ = 0 by far more than rounding
         assert traj.rho.min() < -1e-4  # measured −4.0e-4

@@ -135,6 +135,16 @@ class Backend(ABC):
             self._failed(status)
         return status
 
+    @property
+    def row_tol(self) -> float:
+        """How far a solved answer may miss a row (row units): the solver's feasibility tolerance.
+
+        The sample-exact guard allows a parameter constraint to fall by dt·row_tol in one step
+        without backtracking (:mod:`pcbf_rt.kstep`): a decrease the rows' own accuracy explains
+        is not the curvature the guard is for. Iterative solvers: ``SolverOptions.eps``.
+        """
+        return self.options.eps
+
     def verify(self) -> QpStatus:
         """Check the last answer against the current rows (after ``solve(verify=False)``).
 

@@ -130,6 +130,11 @@ class DaqpBackend(Backend):
             return work.rows_hold(tol)
         return super()._rows_hold(tol)
 
+    @property
+    def row_tol(self) -> float:
+        """DAQP's primal tolerance: a row violated by less is not added to the working set."""
+        return max(_PRIMAL_TOL, self.options.eps)
+
     def reset_warm_start(self) -> None:
         """Rebuild the model so no working set carries over."""
         if self.qp is not None:
