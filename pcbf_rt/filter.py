@@ -374,8 +374,8 @@ class SafetyFilter(KStep):
                                          self.barrier.h, slack, iterations, solves,
                                          solve_time, scale, error, missed))
         self._k_bytes[:] = self._k_next_bytes
-        if self._check_guard:
-            self._commit_margins()
+        if self._check_guard:  # the accepted margins at k⁺ become those at k (KStep)
+            self._guard_at, self._guard_next = self._guard_next, self._guard_at
         self._t_last = tf
         self.last = record
         if marks is not None:

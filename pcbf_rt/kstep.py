@@ -83,10 +83,6 @@ class KStep:
         n = len(self._guarded)
         self._guard_at, self._guard_next = [0.0] * n, [0.0] * n
 
-    def _commit_margins(self) -> None:
-        """After k ← k⁺: the accepted margins at k⁺ become those at k."""
-        self._guard_at, self._guard_next = self._guard_next, self._guard_at
-
     def _advance_k(self, kdot: FloatArray, t: float) -> float:
         """k_next = retract(k, s·dt·k̇) with the largest s ∈ {1, ½, ¼, …, 0} keeping ρ ≥ 0.
 
@@ -114,15 +110,17 @@ class KStep:
     def _guard_holds(self, t_next: float) -> bool:
         """Whether every guarded block's margin at (k_next, t_next) is ≥ min(0, m(k)) − τ.
 
-        The margins are kept in ``_guard_next`` (the filter commits them with k ← k⁺).
+        The margins are kept in ``_guard_next``; the filter swaps it with ``_guard_at`` when
+        it commits k ← k⁺.
         """
-        k_next, tau, at, nxt = self._k_next, self._guard_tau, self._guard_at, self._guard_next
-        for i, block in enumerate(self._guarded):
+        k_next, tau, nxt = self._k_next, self._guard_tau, self._guard_next
+        i = 0
+        for block, a in zip(self._guarded, self._guard_at, strict=True):
             m = block.guard_margin(k_next, t_next)
-            a = at[i]
             if not m >= (a if a < 0.0 else 0.0) - tau:  # NaN fails too
                 return False
             nxt[i] = m
+            i += 1
         return True
 
     def _backtrack(self, kdot: FloatArray, kd: list[float], t_next: float) -> float:
