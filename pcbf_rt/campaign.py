@@ -40,11 +40,10 @@ from pcbf_rt.stepper import simulate
 
 H_SLACK_PER_DT = 0.1
 """Stated allowance c of the campaign's h ≥ −c·dt check [1/s·(unit of h)]."""
-RHO_TOL = 1e-9
-"""ρ ≥ −RHO_TOL (and λ_min ≥ −RHO_TOL): the guard lets a margin fall by its tolerance
-1e-12 + dt·row_tol per step where the solver's accuracy explains it, and the rows pull a
-negative margin back (``pcbf_rt.kstep``), so ρ stays within the solvers' accuracy of 0
-(measured, seed 7, 300 runs each: DAQP ≥ 0, OSQP ≥ −3.5e-11, ProxSuite ≥ −6.9e-11)."""
+RHO_TOL = 1e-8
+"""ρ ≥ −RHO_TOL (and λ_min ≥ −RHO_TOL): the guard's tolerance 1e-12 + row_tol for the
+loosest shipped backend (DAQP, primal tolerance 1e-8; ``pcbf_rt.kstep``): a margin within the
+solver's accuracy of 0 is not backtracked for."""
 
 LEADER_KINDS = ("stop", "restart", "ramp", "sinusoid")
 REFERENCE_KINDS = ("constant", "sinusoid", "piecewise")

@@ -188,7 +188,6 @@ class SafetyFilter(KStep):
     def guard(self, on: bool) -> None:
         self._guard = bool(on)
         self._check_guard = self._guard and bool(self._guarded)
-        self._forget_margins()
 
     @property
     def blocks(self) -> tuple[RowBlock, ...]:
@@ -230,7 +229,6 @@ class SafetyFilter(KStep):
         self._k_next[:] = k
         self._t_last = -math.inf
         self.last = None
-        self._forget_margins()
         for block in self.qp.blocks:
             block.reset()
         for buf, initial in zip((self.qp.A, self.qp.lo, self.qp.hi, self.qp.q),
@@ -374,8 +372,6 @@ class SafetyFilter(KStep):
                                          self.barrier.h, slack, iterations, solves,
                                          solve_time, scale, error, missed))
         self._k_bytes[:] = self._k_next_bytes
-        if self._check_guard:  # the accepted margins at k⁺ become those at k (KStep)
-            self._guard_at, self._guard_next = self._guard_next, self._guard_at
         self._t_last = tf
         self.last = record
         if marks is not None:

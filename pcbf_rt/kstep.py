@@ -5,17 +5,17 @@ advances the parameter along the chosen k̇ and, if some block has a guard margi
 λ_min(R_i) ≥ 0), halves the step until every margin at k⁺ passes, so every parameter
 constraint holds at every sample by construction.
 
-A block's margin m(k⁺) passes if m(k⁺) ≥ min(0, m(k)) − τ with τ = GUARD_TOL + dt·row_tol
-(``Backend.row_tol``, the solver's own feasibility tolerance): the guard is for what the
-continuous-time rows cannot see — the curvature of ρ or λ_min(R) along the Euler step — not for
-a decrease that the rows' accuracy already explains, because backtracking shrinks the barrier's
-k-terms too. Measured before τ had the dt·row_tol term (ProxSuite, adaptive-cruise campaign
-run 114 of seed 7): ρ3 = v_max − v0 sat at 0 and each ProxSuite answer, within its 1e-9
-tolerance, moved it by ≈ −9e-13; the guard halved 11 steps (down to 1/512) and h0 fell to
-−0.031 (allowance −1e-3), where DAQP on the same case kept h0 ≥ 3.2e-3. Margins at k below 0
-(within the tolerance) are not made to recover by the guard — halving cannot raise a
-time-invariant margin above its value at k — so the threshold follows them; the rows, which
-ask ρ̇ ≥ −α(ρ) > 0 there, pull them back.
+A margin passes at k⁺ if it is ≥ −τ, τ = GUARD_TOL + row_tol (``Backend.row_tol``, how far the
+solver's answers may miss a row: DAQP's primal tolerance 1e-8, the iterative solvers' eps
+1e-9). The guard is for what the continuous-time rows cannot see — the curvature of ρ or
+λ_min(R) along the Euler step — and a margin within the solver's accuracy of 0 is 0 to the QP:
+backtracking for it shrinks the barrier's k-terms for nothing. Measured with τ = 1e-12
+(ProxSuite, adaptive-cruise campaign seed 7, run 114): ρ3 = v_max − v0 sat at 0, each
+ProxSuite answer moved it by ≈ −9e-13 (its row error ≈ 1e-10 times dt), the guard halved 11
+steps (down to 1/512) and h0 fell to −0.031 (allowance −1e-3), where DAQP on the same case
+kept h0 ≥ 3.2e-3. τ does not scale with dt: under a persistent row error ε the rows
+(ρ̇ ≥ −α(ρ)) hold ρ near −ε/γ_ρ, whatever the step. Every accepted k⁺ has margins ≥ −τ, so
+halving down to k⁺ = k (margins non-decreasing in t) always ends the backtracking.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ GUARD_TOL = 1e-12
 """Rounding allowance of the guard: rounding of ρ = 0 (e.g. d − p0 − ½v0² at a few metres,
 ulp ≈ 1e-15) must not halve a step whose barrier rows counted on the full k̇ (measured: a
 start exactly on ρ1 = 0 had its first step halved and h0 fell to −4e-4). The guard's
-tolerance adds dt·row_tol for the solver's accuracy (module doc)."""
+tolerance adds the solver's row accuracy (module doc)."""
 
 
 class KStep:
@@ -44,8 +44,6 @@ class KStep:
     _check_guard: bool
     _guarded: Sequence[RowBlock]
     _guard_tau: float = GUARD_TOL
-    _guard_at: list[float]
-    _guard_next: list[float]
 
     def _bind_k_step(self, space: Any, k: FloatArray, k_next: FloatArray) -> None:
         """Keep views of k and k⁺ (the record snapshot's) and the retraction's fast paths.
@@ -68,20 +66,15 @@ class KStep:
 
     @property
     def guard_tol(self) -> float:
-        """The guard's tolerance τ = GUARD_TOL + dt·row_tol (constraint units, module doc).
+        """The guard's tolerance τ = GUARD_TOL + row_tol (constraint units, module doc).
 
-        A margin passes at k⁺ if it is ≥ min(0, its value at k) − τ.
+        A margin passes at k⁺ if it is ≥ −τ.
         """
         return self._guard_tau
 
     def _bind_guard(self, row_tol: float) -> None:
-        """The guard's tolerance τ = GUARD_TOL + dt·row_tol for a solver of that row accuracy."""
-        self._guard_tau = GUARD_TOL + self.dt * row_tol
-
-    def _forget_margins(self) -> None:
-        """No margins known at k (a fresh start): each must pass m(k⁺) ≥ −τ."""
-        n = len(self._guarded)
-        self._guard_at, self._guard_next = [0.0] * n, [0.0] * n
+        """The guard's tolerance τ = GUARD_TOL + row_tol for a solver of that row accuracy."""
+        self._guard_tau = GUARD_TOL + row_tol
 
     def _advance_k(self, kdot: FloatArray, t: float) -> float:
         """k_next = retract(k, s·dt·k̇) with the largest s ∈ {1, ½, ¼, …, 0} keeping ρ ≥ 0.
@@ -108,19 +101,11 @@ class KStep:
         self._retract(self._k, self._dk, self._k_next)
 
     def _guard_holds(self, t_next: float) -> bool:
-        """Whether every guarded block's margin at (k_next, t_next) is ≥ min(0, m(k)) − τ.
-
-        The margins are kept in ``_guard_next``; the filter swaps it with ``_guard_at`` when
-        it commits k ← k⁺.
-        """
-        k_next, tau, nxt = self._k_next, self._guard_tau, self._guard_next
-        i = 0
-        for block, a in zip(self._guarded, self._guard_at, strict=True):
-            m = block.guard_margin(k_next, t_next)
-            if not m >= (a if a < 0.0 else 0.0) - tau:  # NaN fails too
+        """Whether every guarded block's margin at (k_next, t_next) is ≥ −τ."""
+        floor = -self._guard_tau
+        for block in self._guarded:
+            if not block.guard_margin(self._k_next, t_next) >= floor:  # NaN fails too
                 return False
-            nxt[i] = m
-            i += 1
         return True
 
     def _backtrack(self, kdot: FloatArray, kd: list[float], t_next: float) -> float:
@@ -133,6 +118,5 @@ class KStep:
                 return scale
             scale *= 0.5
         self._k_next[:] = self._k
-        self._guard_next[:] = self._guard_at  # k⁺ = k: its margins stay
         kdot *= 0.0
         return 0.0

@@ -179,8 +179,8 @@ def test_infeasible_step_slack_policy_reports_the_relaxation() -> None:
     # the barrier row −u + k̇ ≥ 10 with u ≥ −1 and k̇ ≤ ρ-row bound 0: slack ≈ 9
     assert rec.slack == pytest.approx(9.0, abs=1e-5)
     # the parameter constraint k ≤ 2 still holds, to the guard's tolerance: DAQP may miss
-    # the ρ row by its primal tolerance (measured k⁺ − 2 = 8.4e-11 = dt·8.4e-9)
-    assert flt.guard_tol == pytest.approx(1e-12 + 0.01 * 1e-8)
+    # the ρ row by its primal tolerance 1e-8 (measured k⁺ − 2 = 8.4e-11 = dt·8.4e-9)
+    assert flt.guard_tol == pytest.approx(1e-12 + 1e-8)
     assert rec.k_next[0] - 2.0 <= flt.guard_tol
 
 
@@ -210,9 +210,9 @@ def test_sample_exact_guard_keeps_rho_nonnegative(guard: bool) -> None:
     traj = simulate(flt, [0.0], 6.0, lambda t: 1.0)
     if guard:
         # k settles on ρ = 0, where rounding and the solver's row accuracy move ρ a little
-        # either way: the guard accepts margins above −τ (τ = GUARD_TOL + dt·row_tol, here
-        # 2e-9; measured ±6.1e-10 with α_ρ·dt = 2) rather than halving steps for them
-        assert flt.guard_tol == pytest.approx(GUARD_TOL + 0.2 * 1e-8)
+        # either way: the guard accepts margins above −τ (τ = GUARD_TOL + row_tol, DAQP's
+        # primal tolerance 1e-8) rather than halving steps for them
+        assert flt.guard_tol == pytest.approx(GUARD_TOL + 1e-8)
         assert traj.rho.min() >= -flt.guard_tol
         assert np.any(traj.guard_scale[:-1] < 1.0)  # it had to act
     else:  # the Euler k-step alone crosses ρ = 0 by far more than rounding

@@ -139,9 +139,9 @@ class Backend(ABC):
     def row_tol(self) -> float:
         """How far a solved answer may miss a row (row units): the solver's feasibility tolerance.
 
-        The sample-exact guard allows a parameter constraint to fall by dt·row_tol in one step
-        without backtracking (:mod:`pcbf_rt.kstep`): a decrease the rows' own accuracy explains
-        is not the curvature the guard is for. Iterative solvers: ``SolverOptions.eps``.
+        The sample-exact guard accepts parameter-constraint margins down to −(1e-12 + row_tol)
+        without backtracking (:mod:`pcbf_rt.kstep`): a margin within the solver's accuracy of
+        0 is not the curvature the guard is for. Iterative solvers: ``SolverOptions.eps``.
         """
         return self.options.eps
 

@@ -32,9 +32,8 @@ from pcbf_rt.constraints.base import FloatArray
 
 Leader = Callable[[float], float]
 _NINF = -math.inf
-_GUARD_TOL = 1e-12
-_ROW_TOL = 1e-8
-"""DAQP's primal tolerance: the guard's allowance is 1e-12 + dt·1e-8, as pcbf_rt.kstep's."""
+_GUARD_FLOOR = -(1e-12 + 1e-8)
+"""The guard's threshold, as pcbf_rt.kstep's with DAQP: −(1e-12 + DAQP's primal tolerance)."""
 
 
 class AccHand:
@@ -83,7 +82,6 @@ class AccHand:
     def reset(self) -> None:
         """Back to k0."""
         self.p0, self.v0 = self.k0
-        self.margin = 0.0  # min ρ_i at k, as far as the guard knows (pcbf_rt.kstep)
 
     def fill(self, x: FloatArray, u_ref: float, t: float) -> None:
         """Write this step's rows (same formulas and order as ``pcbf_rt.models.acc``)."""
@@ -113,21 +111,16 @@ class AccHand:
         self.q[0] = -2.0 * u_ref
 
     def advance(self, a: float, b: float, t: float) -> None:
-        """Advance k ← retract(k, s·dt·(a, b)), the largest s ∈ {1, ½, …} keeping min ρ(k⁺) ≥ −τ.
-
-        The threshold is pcbf_rt's: min(0, min ρ(k)) − (1e-12 + dt·1e-8).
-        """
+        """Advance k ← retract(k, s·dt·(a, b)), the largest s ∈ {1, ½, …} keeping ρ(k⁺) ≥ −τ."""
         dt, p0, v0 = self.dt, self.p0, self.v0
         d_next = self.d(t + dt)
-        m = self.margin
-        floor = (m if m < 0.0 else 0.0) - (_GUARD_TOL + dt * _ROW_TOL)
         s = 1.0
         for _ in range(30):
             da, db = s * dt * a, s * dt * b
             p0n, v0n = p0 + da - 0.5 * db * db, v0 + db
-            m = min(d_next - (p0n + 0.5 * v0n * v0n), v0n, self.v_max - v0n)
-            if m >= floor:
-                self.p0, self.v0, self.margin = p0n, v0n, m
+            if (d_next - (p0n + 0.5 * v0n * v0n) >= _GUARD_FLOOR and v0n >= _GUARD_FLOOR
+                    and self.v_max - v0n >= _GUARD_FLOOR):
+                self.p0, self.v0 = p0n, v0n
                 return
             s *= 0.5
 

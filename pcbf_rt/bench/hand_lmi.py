@@ -32,8 +32,7 @@ from pcbf_rt.constraints.base import FloatArray
 
 _NINF = -math.inf
 _TOL = 1e-6
-_GUARD_TOL = 1e-12
-_ROW_TOL = 1e-8  # DAQP's primal tolerance (the guard's allowance as pcbf_rt.kstep's)
+_GUARD_FLOOR = -(1e-12 + 1e-8)  # pcbf_rt.kstep's threshold with DAQP (its primal tolerance)
 _STARTS = (2, 14, 26)
 _N_REFINE = 10
 Sym = tuple[float, float, float]
@@ -138,7 +137,6 @@ class LmiHand:
     def reset(self) -> None:
         """Back to k0 with no kept cuts."""
         self.k = list(self.k0)
-        self.margin = 0.0  # min λ_min(R_i) at k, as far as the guard knows
         self.used, self.filled = [0, 0, 0], [0, 0, 0]
         self.Z[:] = 0.0
         self.A[2:38] = 0.0
@@ -209,21 +207,15 @@ class LmiHand:
         return changed
 
     def advance(self, z: FloatArray) -> None:
-        """Advance k ← k + s·dt·k̇, the largest s ∈ {1, ½, …} keeping min λ_min(R_i(k⁺)) ≥ −τ.
-
-        The threshold is pcbf_rt's: min(0, min λ_min(R_i(k))) − (1e-12 + dt·1e-8).
-        """
+        """Advance k ← k + s·dt·k̇, the largest s ∈ {1, ½, …} keeping each λ_min(R_i(k⁺)) ≥ −τ."""
         kd = z[1:].tolist()
         k, dt = self.k, self.dt
-        m = self.margin
-        floor = (m if m < 0.0 else 0.0) - (_GUARD_TOL + dt * _ROW_TOL)
         s = 1.0
         for _ in range(30):
             h = s * dt
             kn = [ki + h * di for ki, di in zip(k, kd, strict=True)]
-            m = min(_eig(*R)[0] for R in _lmis(kn))
-            if m >= floor:
-                self.k, self.margin = kn, m
+            if all(_eig(*R)[0] >= _GUARD_FLOOR for R in _lmis(kn)):
+                self.k = kn
                 return
             s *= 0.5
 
