@@ -18,9 +18,17 @@ from lmi_rows import rows_after
 
 from pcbf_rt import InputPolytope, Problem, SafetyFilter, SmoothPiece, simulate
 from pcbf_rt.backends.base import QpStatus, make_backend
+from pcbf_rt.bench.synthetic import lmi_problem
 from pcbf_rt.compiler import CompiledQP
 from pcbf_rt.constraints.base import Layout, StepContext
-from pcbf_rt.constraints.lmi import LmiConstraint, LmiRows, MatrixConstraint, sym_eig
+from pcbf_rt.constraints.lmi import (
+    DEFAULT_TOL,
+    LmiConstraint,
+    LmiRows,
+    MatrixConstraint,
+    default_n_refine,
+    sym_eig,
+)
 from pcbf_rt.errors import ModelError, ProblemError
 from pcbf_rt.matrix import MatrixPacking
 
@@ -434,3 +442,28 @@ def test_guard_margin_is_minus_inf_for_a_non_finite_r(float_path: bool) -> None:
     assert block.guard_margin(k, 0.0) == pytest.approx(0.8)  # λ_min(P − diag(2b, 0))
     k[1] = np.nan
     assert block.guard_margin(k, 0.0) == -np.inf
+
+
+@pytest.mark.parametrize("r", [5, 8])
+def test_repeated_zero_eigenvalue_of_a_large_lmi_is_refined_exactly(r: int) -> None:
+    """The scaling benchmark's ellipse LMI P − 2b·I ⪰ 0 on R^r: b grows until every eigenvalue
+    of R is 0 at once, and the exact condition then bounds Ṙ on the whole space.
+
+    With 10 refinement rows (the 2×2 default) and one cut per re-solve, the refinement ran out
+    of rows on 181 (r = 5) and 333 (r = 8) of 600 steps, the kept answers missed the exact
+    condition by up to 0.85 / 1.2 in λ_min, and the guard backtracked every such step. With
+    r(r+1)/2 + r rows and one cut per negative eigenvalue of M per round: none.
+    """
+    syn = lmi_problem(r)
+    block = syn.problem.blocks[0]
+    assert block._n_refines == (default_n_refine(r),) * 2 == (r * (r + 1) // 2 + r,) * 2
+    flt = SafetyFilter(syn.problem, "daqp", syn.dt)
+    traj = simulate(flt, np.zeros(r), 600 * syn.dt, syn.u_ref)
+    names = traj.report_names
+    exact = traj.reports[:-1, names.index("inside_ball.lambda_min_exact")]
+    cuts = traj.reports[:-1, names.index("inside_ball.rounds")]
+    assert exact.min() >= -DEFAULT_TOL  # every kept answer meets eq. 25 to the tolerance
+    assert cuts.max() < default_n_refine(r)  # never out of rows
+    assert np.all(traj.guard_scale[:-1] == 1.0)
+    assert traj.status.count("optimal") == traj.steps
+    assert np.any(cuts >= 2)  # the repeated eigenvalue was reached and needed refinement

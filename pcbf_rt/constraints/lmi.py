@@ -40,12 +40,19 @@ import math
 import numpy as np
 
 from pcbf_rt.constraints.base import INF, FloatArray, StepContext
-from pcbf_rt.constraints.lmi_layout import DEFAULT_N_REFINE, DEFAULT_TOL, LmiLayout, LmiState
+from pcbf_rt.constraints.lmi_layout import (
+    DEFAULT_N_REFINE,
+    DEFAULT_TOL,
+    LmiLayout,
+    LmiState,
+    default_n_refine,
+)
 from pcbf_rt.constraints.lmi_small import lam_min2, proj2
 from pcbf_rt.constraints.matrix_constraint import LmiConstraint, MatrixConstraint, sym_eig
 from pcbf_rt.errors import ModelError
 
 __all__ = ["DEFAULT_N_REFINE", "DEFAULT_TOL", "LmiConstraint", "LmiRows", "MatrixConstraint",
+           "default_n_refine",
            "sym_eig"]
 
 
@@ -237,7 +244,13 @@ class LmiRows(LmiLayout):
         return int(s.slack.argmax())
 
     def refine(self, ctx: StepContext) -> bool:
-        """Add the cut of λ_min(Ṙ(k̇*) + γ_R R) for every LMI where it is < −tol."""
+        """Add the cut of λ_min(Ṙ(k̇*) + γ_R R) for every LMI where it is < −tol.
+
+        An LMI larger than 2×2 gets one cut per eigenvalue of M below −tol (most negative
+        first, within its per-step budget of n_refine cuts): at a repeated λ_min(R) = 0 the
+        exact condition bounds a whole eigenspace of Ṙ, and one direction per re-solve used up
+        the budget first (docs/lmi.md §2). A 2×2 LMI gets λ_min's cut.
+        """
         kdot = self._kdot_of(ctx.z)
         kd = kdot.tolist()
         Ml = self._rates(kdot)
@@ -255,28 +268,50 @@ class LmiRows(LmiLayout):
             s.lam_at = (kd, lam)
             if lam >= -self.tol:
                 continue
+            changed = True
+            if not s.small:
+                self._add_cuts(s)
+                continue
             row = s.first_slot + self._slot(s)
             z_row, a_row = self._row_views[row]
-            if s.small:  # vec(ζζᵀ) of λ_min's eigenvector ζ, written on floats
-                xx, xy, yy = 0.5 - p, -q, 0.5 + p
-                i = row * self._C + o
-                Zf = self._Zf
-                Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = xx, xy, xy, yy
-                rl = self._rhs_l
-                self._lof[row] = xx * rl[o] + xy * rl[o + 1] + xy * rl[o + 2] + yy * rl[o + 3]
-            else:
-                zeta = s.VM[:, 0]
-                np.multiply(zeta[:, None], zeta[None, :], out=s.ZZ)
-                z_row[s.off:s.off + s.rr] = s.ZZ.reshape(-1)
-                self._lof[row] = float(np.dot(z_row, self._rhs))
+            # vec(ζζᵀ) of λ_min's eigenvector ζ, written on floats
+            xx, xy, yy = 0.5 - p, -q, 0.5 + p
+            i = row * self._C + o
+            Zf = self._Zf
+            Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = xx, xy, xy, yy
+            rl = self._rhs_l
+            self._lof[row] = xx * rl[o] + xy * rl[o + 1] + xy * rl[o + 2] + yy * rl[o + 3]
             np.matmul(z_row, self._DR, out=a_row)
             self._pen_f[row] = 0.0
             s.used += 1
-            changed = True
         return changed
 
+    def _add_cuts(self, s: LmiState) -> None:
+        """Cuts of the eigenvectors of M (``_lam_min``'s s.wM, s.VM) with eigenvalue < −tol.
+
+        All of them for r > 2; λ_min's alone for r = 2 (as the float path, which the 2×2
+        LMIs normally take).
+        """
+        last = 0 if s.r == 2 else s.r - 1
+        for j, lam in enumerate(s.wM.tolist()):  # ascending
+            if lam >= -self.tol or s.used >= s.n_refine or j > last:
+                return
+            row = s.first_slot + self._slot(s)
+            z_row, a_row = self._row_views[row]
+            zeta = s.VM[:, j]
+            np.multiply(zeta[:, None], zeta[None, :], out=s.ZZ)
+            z_row[s.off:s.off + s.rr] = s.ZZ.reshape(-1)
+            self._lof[row] = float(np.dot(z_row, self._rhs))
+            np.matmul(z_row, self._DR, out=a_row)
+            self._pen_f[row] = 0.0
+            s.used += 1
+
     def report(self, out: FloatArray) -> None:
-        """Per LMI: eigenvalues of R (ascending), λ_min(Ṙ(k̇) + γ_R R), rounds used."""
+        """Per LMI: eigenvalues of R (ascending), λ_min(Ṙ(k̇) + γ_R R), refinement cuts added.
+
+        The last is named ``<lmi>.rounds``: one cut per round for a 2×2 LMI, one per negative
+        eigenvalue of M and round for a larger one.
+        """
         ctx = self._ctx  # the filter reports with ctx.z = the chosen solution
         kdot = self._kdot_of(ctx.z) if ctx is not None else None
         kd = kdot.tolist() if kdot is not None else []

@@ -29,13 +29,28 @@ from pcbf_rt.constraints.matrix_constraint import MatrixConstraint
 from pcbf_rt.errors import ProblemError
 
 DEFAULT_N_REFINE = 10
-"""Refinement rows per LMI: |u − u_SDP| ≤ 7e-5 on the §4.2 replays and no guard backtracking."""
+"""Refinement rows per 2×2 LMI: |u − u_SDP| ≤ 7e-5 on the §4.2 replays and no guard
+backtracking. Larger LMIs get more by default (:func:`default_n_refine`)."""
 DEFAULT_TOL = 1e-6
 """Refinement stops once λ_min(Ṙ(k̇*) + γ_R R) ≥ −tol; tighter (1e-8) made DAQP cycle on the
 nearly parallel last cuts (docs/lmi.md)."""
 
 
 _NO_PACK = struct.Struct("")
+
+
+def default_n_refine(r: int) -> int:
+    """Refinement rows of an r×r LMI by default: max(DEFAULT_N_REFINE, r(r+1)/2 + r).
+
+    At a repeated λ_min(R) = 0 the exact condition bounds Ṙ on a whole eigenspace, and the
+    kept cuts must span the r(r+1)/2-dimensional space of symmetric Ṙ to hold it. Measured on
+    the scaling benchmark's ellipse LMIs (P − 2b·I ⪰ 0, 600 steps, DAQP): with 10 rows the
+    refinement ran out of rows on 181–333 steps for r = 5…8 (λ_min of the exact condition down
+    to −1.2 at the kept answer) and the guard backtracked each of them; with r(r+1)/2 + r rows
+    no step ran out for r = 3…8 and the kept answers met the exact condition to the 1e-6
+    tolerance. 2×2 LMIs keep 10.
+    """
+    return max(DEFAULT_N_REFINE, r * (r + 1) // 2 + r)
 
 
 class LmiState:
@@ -106,7 +121,8 @@ class LmiLayout(RowBlock):
     Attributes:
         constraints: The LMIs, in row order.
         gamma: γ_R of α_R(y) = γ_R·y in [1/s] (eq. 25).
-        n_refine: Refinement rows per LMI (= most refinement rounds per step).
+        n_refine: Refinement rows per LMI as given (None: :func:`default_n_refine` of each
+            LMI's size).
         tol: Refinement tolerance on λ_min(Ṙ(k̇*) + γ_R R).
         predict: Whether each 2×2 LMI gets a predicted cut (``LmiRows._predict``).
     """
@@ -120,7 +136,7 @@ class LmiLayout(RowBlock):
         constraints: Sequence[MatrixConstraint],
         gamma: float,
         *,
-        n_refine: int = DEFAULT_N_REFINE,
+        n_refine: int | None = None,
         tol: float = DEFAULT_TOL,
         predict: bool = False,
         name: str = "lmi",
@@ -130,7 +146,8 @@ class LmiLayout(RowBlock):
         Args:
             constraints: At least one LMI; names must be unique.
             gamma: γ_R > 0 [1/s].
-            n_refine: Refinement rows per LMI (≥ 0).
+            n_refine: Refinement rows per LMI (≥ 0) — the most refinement cuts it adds per
+                step; None: :func:`default_n_refine` of each LMI's size (10 for 2×2).
             tol: Refinement tolerance (> 0).
             predict: Write each 2×2 LMI's cut along its null direction extrapolated from the
                 last two steps into the refinement slot nearest to it (docs/lmi.md §2). Off
@@ -148,8 +165,8 @@ class LmiLayout(RowBlock):
             raise ProblemError(f"LMI names must be unique, got {names}")
         if not (math.isfinite(gamma) and gamma > 0):
             raise ProblemError(f"gamma_R must be finite and > 0, got {gamma!r}")
-        if not (isinstance(n_refine, int) and n_refine >= 0):
-            raise ProblemError(f"n_refine must be an integer ≥ 0, got {n_refine!r}")
+        if n_refine is not None and not (isinstance(n_refine, int) and n_refine >= 0):
+            raise ProblemError(f"n_refine must be an integer ≥ 0 or None, got {n_refine!r}")
         if not (math.isfinite(tol) and tol > 0):
             raise ProblemError(f"refinement tol must be finite and > 0, got {tol!r}")
         if not isinstance(predict, bool):
@@ -159,10 +176,13 @@ class LmiLayout(RowBlock):
         self.constraints = tuple(constraints)
         self.gamma = float(gamma)
         self.n_refine = n_refine
+        self._n_refines = tuple(default_n_refine(c.size) if n_refine is None else n_refine
+                                for c in self.constraints)
         self.tol = float(tol)
-        self.refine_rounds = n_refine
+        self.refine_rounds = max(self._n_refines)
         self.predict = predict
-        self.n_rows = sum(c.size + n_refine for c in constraints)
+        self.n_rows = sum(c.size + n for c, n in zip(self.constraints, self._n_refines,
+                                                     strict=True))
         self.report_names = tuple(
             n for c in constraints
             for n in (*(f"{c.name}.eig{j}" for j in range(c.size)),
@@ -187,14 +207,14 @@ class LmiLayout(RowBlock):
         self._states = []
         row = off = 0
         C_all = sum(c.size * c.size for c in self.constraints)
-        for c in self.constraints:
+        for c, n_refine in zip(self.constraints, self._n_refines, strict=True):
             c.set_dims(n_kd)
             cols = range(n_kd) if c.depends_on is None else c.depends_on
             for l in cols:
                 if not 0 <= l < n_kd:
                     raise ProblemError(f"LMI {c.name!r}: depends_on index {l} outside "
                                        f"[0, {n_kd})")
-            s = LmiState(c, self.n_refine, row, off, self.predict)
+            s = LmiState(c, n_refine, row, off, self.predict)
             s.cols = tuple(cols)
             s.eig_rows_at = 8 * (row * C_all + off)
             if s.r == 2:
