@@ -306,8 +306,8 @@ def _measure(s: Settings, groups: dict[str, dict[str, list[str]]], doc: dict[str
             plan = {"kind": "scaling", "frozen": frozen, "pin": s.pin,
                     "steps": 100 if s.quick else 500, "warmup": 20 if s.quick else 50,
                     "extended": s.extended and not s.quick}
-            if s.quick:
-                plan["sizes"] = {"pieces": [1, 64], "params": [2, 32], "lmi": [2, 8]}
+            if s.quick:  # LMI 6, not 8: OSQP's 8×8 call (≈ 40 ms) alone took 5 of the 30 s
+                plan["sizes"] = {"pieces": [1, 64], "params": [2, 32], "lmi": [2, 6]}
             part = _spawn(plan, {}, err)
             scaling_raw.append(part["scaling"])
             digests.append(part["source_digest"])
