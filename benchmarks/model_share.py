@@ -54,11 +54,8 @@ def _wrapper_cost_ns() -> float:
     return ((_clock() - t1) - (t1 - t0)) / n
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--json", type=Path, default=None)
-    args = ap.parse_args()
+def measure(repeat: int) -> dict[str, Any]:
+    """Replay the §4.2 scenario ``repeat`` times with the model's callables timed."""
     sc = all_scenarios()["lmi_double_integrator"]
     problem = sc.problem()
     rows_ns, guard_ns = [0], [0]
@@ -75,7 +72,7 @@ def main() -> None:
     refs = sc.references()
     per_rows: list[int] = []
     per_guard: list[int] = []
-    for _ in range(args.repeat):
+    for _ in range(repeat):
         flt.reset()
         x = np.zeros(2)
         for i, u in enumerate(refs):
@@ -84,21 +81,31 @@ def main() -> None:
             per_rows.append(rows_ns[0])
             per_guard.append(guard_ns[0])
             x = sc.plant(x, float(uu[0]))
+    raw_rows, raw_guard = np.array(per_rows) / 1e3, np.array(per_guard) / 1e3
     # 4 wrapped calls in rows (3 evaluate2, fill_alone), 3 in the guard (value2)
-    rows = (np.array(per_rows) - 4 * cost) / 1e3
-    guard = (np.array(per_guard) - 3 * cost) / 1e3
-    out = {
+    rows, guard = raw_rows - 4e-3 * cost, raw_guard - 3e-3 * cost
+    return {
         "scenario": sc.name, "calls": len(per_rows), "wrapper_cost_ns": cost,
-        "model_in_rows_us": {"p50": float(np.median(rows)), "mean": float(rows.mean())},
-        "model_in_guard_us": {"p50": float(np.median(guard)), "mean": float(guard.mean())},
+        "model_in_rows_us": {"p50": float(np.median(rows)), "mean": float(rows.mean()),
+                             "p50_with_wrappers": float(np.median(raw_rows))},
+        "model_in_guard_us": {"p50": float(np.median(guard)), "mean": float(guard.mean()),
+                              "p50_with_wrappers": float(np.median(raw_guard))},
         "phase_p50_us": {p: float(np.median(v)) / 1e3 for p, v in phases.items()},
         "machine": describe(),
     }
-    print(f"{sc.name}: model in rows {out['model_in_rows_us']['p50']:.2f} µs p50 of the rows "
-          f"phase's {out['phase_p50_us']['rows']:.2f}; model in guard "
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+    out = measure(args.repeat)
+    print(f"{out['scenario']}: model in rows {out['model_in_rows_us']['p50']:.2f} µs p50 of the "
+          f"rows phase's {out['phase_p50_us']['rows']:.2f}; model in guard "
           f"{out['model_in_guard_us']['p50']:.2f} of {out['phase_p50_us']['guard']:.2f}; "
           f"whole call {out['phase_p50_us']['total']:.2f} (wrapped; wrapper "
-          f"{cost:.0f} ns per call subtracted)")
+          f"{out['wrapper_cost_ns']:.0f} ns per call subtracted)")
     if args.json:
         args.json.write_text(json.dumps(out, indent=1) + "\n")
 
