@@ -17,6 +17,7 @@ import argparse
 import importlib.util
 import math
 import sys
+import sysconfig
 import time
 import tomllib
 from collections.abc import Callable, Sequence
@@ -43,9 +44,21 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{message} (see {self.prog} --help)")
 
 
+def shipped_dirs() -> tuple[Path, Path]:
+    """Where the shipped configs can be, in order of preference.
+
+    ``configs/`` of a source checkout (next to the package; also an editable install), then
+    the installed data files of a wheel install (``<prefix>/share/pcbf_rt/configs``,
+    pyproject's ``data-files``).
+    """
+    return (Path(pcbf_rt.__file__).resolve().parent.parent / "configs",
+            Path(sysconfig.get_path("data")) / "share" / "pcbf_rt" / "configs")
+
+
 def shipped_dir() -> Path:
-    """The folder of the shipped configs (``configs/`` next to the package)."""
-    return Path(pcbf_rt.__file__).resolve().parent.parent / "configs"
+    """The folder of the shipped configs: the first of :func:`shipped_dirs` that exists."""
+    dirs = shipped_dirs()
+    return next((d for d in dirs if d.is_dir()), dirs[0])
 
 
 def _shown(path: Path) -> str:
