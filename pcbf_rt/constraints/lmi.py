@@ -23,7 +23,8 @@ step (:meth:`LmiRows._predict`), which removes most re-solves (docs/lmi.md §2).
 at a simple eigenvalue), but k moves by an Euler step. :meth:`LmiRows.guard_margin` returns
 min_i λ_min(R_i(k, t)) so the filter's sample-exact guard backtracks any k-step that would leave
 the cone. Backtracking is a last resort: it also shrinks the barrier's k-terms, so the defaults
-(10 refinement rows, tol 1e-6) are chosen so that it never fired in any measured replay.
+(10 refinement rows per 2×2 LMI, r(r+1)/2 + r for a larger one, tol 1e-6) are chosen so
+that it never fired in any measured replay.
 ``docs/lmi.md`` records the measurements behind the defaults.
 
 Hot path: every buffer is preallocated at compile time (:mod:`pcbf_rt.constraints.lmi_layout`)
