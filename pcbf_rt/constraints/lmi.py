@@ -11,9 +11,10 @@ one scalar row per eigenvector (an *eigen-cut*, eq. 25 restricted to ξ = ξ_j):
 
 The cuts are necessary conditions of the LMI, so they relax it (an outer approximation).
 **Refinement** recovers the exact condition: after a solve, M = Ṙ(k̇*) + γ_R R is formed; if
-λ_min(M) < −tol, the cut of its eigenvector ζ (ζᵀṘ(k̇)ζ ≥ −γ_R ζᵀRζ) is added and the QP is
-re-solved warm. Each LMI owns r + n_refine rows from compile time, so the sparsity never
-changes: a new cut takes a free refinement slot, else the kept cut slackest at the answer;
+λ_min(M) < −tol, the cut of its eigenvector ζ (ζᵀṘ(k̇)ζ ≥ −γ_R ζᵀRζ) is added (for an LMI
+larger than 2×2, one per eigenvalue below −tol) and the QP is re-solved warm. Each LMI owns
+r + n_refine rows from compile time, so the sparsity never changes: a new cut takes a free
+refinement slot, else the kept cut slackest at the answer;
 kept cuts stay and are re-evaluated at every later step's k (warm cuts, :meth:`LmiRows.fill`);
 slots never used keep lower bound −∞. Optionally (``predict=True``, experimental) a 2×2 LMI's
 null direction extrapolated from the last two answers replaces its nearest kept cut at each
