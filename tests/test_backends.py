@@ -129,3 +129,29 @@ def test_daqp_inexact_optimum_is_accepted_through_the_row_check() -> None:
     cost = float(0.5 * z @ qp.P @ z + qp.q @ z)
     ref_cost = float(0.5 * ref @ qp.P @ ref + qp.q @ ref)
     assert abs(cost - ref_cost) <= 1e-4 * abs(ref_cost), (cost, ref_cost)
+
+
+def test_piqp_accepts_an_iteration_limited_answer_that_meets_its_usual_tolerances() -> None:
+    """A recorded adaptive-cruise QP at a degenerate standstill (campaign seed 7, run 214: the
+    follower stopped on the leader's stopping point, h0 = ρ1 = v = 0), on which PIQP's duality
+    gap stalls at 2–10e-12 above the backend's 1e-12 target for all 250 iterations. The
+    iterate meets PIQP's default tolerances (1e-8) in primal and dual residual and gap and is
+    DAQP's answer to 1e-12 (measured 2.3e-13), so it is accepted; with a budget too small to
+    converge it is not."""
+    import daqp
+
+    from pcbf_rt.compiler import QpData
+
+    data = np.load(Path(__file__).with_name("data") / "piqp_standstill_qp.npz")
+    qp = QpData(data["P"], np.ones(data["A"].shape, dtype=bool))
+    for name in ("q", "A", "lo", "hi"):
+        getattr(qp, name)[...] = data[name]
+    exact, *_ = daqp.solve(qp.P, qp.q, qp.A, qp.hi, qp.lo, np.zeros(len(qp.lo), dtype=np.int32))
+    backend = make_backend("piqp")
+    backend.setup(qp)
+    assert backend.solve() is QpStatus.SOLVED, backend.error
+    assert backend.iterations == 250  # the limit: the tight gap target was never met
+    assert np.abs(backend.z - exact).max() <= 1e-12
+    short = make_backend("piqp", SolverOptions(max_iter=3))
+    short.setup(qp)
+    assert short.solve() is QpStatus.MAX_ITER

@@ -7,7 +7,14 @@ unbounded on both sides (inactive min-pieces) make PIQP print a notice on every 
 updates and solves run with stdout and stderr silenced. Interior-point iterates stop short of
 bounds when u_ref sits exactly on one (5.9e-5 measured at t = 0 of the adaptive-cruise
 example whatever eps_abs/eps_rel); checking the duality gap to 1e-12 brings that to 5e-7 in 15
-iterations.
+iterations. That tight gap can stall at a degenerate vertex: at the adaptive cruise's standstill
+on the leader's stopping point (h0 = ρ1 = v = 0) it stayed at 2e-12…1.4e-9 for all 250
+iterations while the iterate was within 3e-11 of DAQP's answer, and 404 steps of a 300-run
+campaign (seed 7) went to the relaxation. An iteration-limited solve that meets PIQP's own
+default tolerances (residuals and gap ≤ 1e-8: PIQP with its defaults would have stopped there)
+is therefore accepted, still through the row check. Measured on that campaign: 404 → 6 relaxed
+steps; the 399 answers accepted this way are within 2.9e-11 of DAQP's (max). The 250
+iterations are still spent on such steps.
 """
 
 from __future__ import annotations
@@ -18,6 +25,10 @@ import piqp
 from pcbf_rt.backends._quiet import SilencedOutput
 from pcbf_rt.backends.base import Backend, QpStatus
 from pcbf_rt.compiler import QpData
+
+_PIQP_DEFAULT_TOL = 1e-8
+"""PIQP's default eps_abs and eps_duality_gap_abs: an iteration-limited solve that meets them
+(PIQP with its defaults would have called it solved) is accepted (module doc)."""
 
 _STATUS = {
     piqp.PIQP_SOLVED: QpStatus.SOLVED,
@@ -61,7 +72,12 @@ class PiqpBackend(Backend):
             solver.update(None, qp.q, None, None, self._G, qp.lo, qp.hi, None, None)
             status = _STATUS.get(solver.solve(), QpStatus.ERROR)
         res = solver.result
-        self.iterations = int(res.info.iter)
+        info = res.info
+        self.iterations = int(info.iter)
+        if status is QpStatus.MAX_ITER:  # converged to PIQP's own default tolerances (doc)
+            eps = max(self.options.eps, _PIQP_DEFAULT_TOL)
+            if info.primal_res <= eps and info.dual_res <= eps and info.duality_gap <= eps:
+                status = QpStatus.SOLVED
         if status is QpStatus.SOLVED:
             self.z[:] = res.x
         return status
