@@ -1,9 +1,9 @@
 """Randomized safety campaigns (bounded in the default suite; the long run is documented).
 
-Adaptive cruise, every run: no violation of p ≤ d, 0 ≤ v ≤ 4, |u| ≤ 1 (to 1e-9); ρ ≥ −1e-9
-at every sample (``campaign.RHO_TOL``: the solvers' row accuracy, which the guard does not
+Adaptive cruise, every run: no violation of p ≤ d, 0 ≤ v ≤ 4, |u| ≤ 1 (to 1e-9); ρ ≥ −1e-8
+at every sample (``campaign.RHO_TOL``: the guard's tolerance with DAQP, which it does not
 backtrack for); h ≥ −0.1·dt; and no relaxed step.
-LMI example, every run: λ_min(R_i) ≥ −1e-9, |x1| ≤ 1, |u| ≤ 1, no relaxed step.
+LMI example, every run: λ_min(R_i) ≥ −1e-8, |x1| ≤ 1, |u| ≤ 1, no relaxed step.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ from pcbf_rt.backends import daqp_c
 from pcbf_rt.backends.base import Backend, QpStatus, SolverOptions
 from pcbf_rt.compiler import QpData
 
-_PRIMAL_TOL = 1e-8
+PRIMAL_TOL = 1e-8
 """1e-9 made DAQP cycle (exit −2) on the nearly parallel LMI refinement cuts; 1e-8 solved the
 same QPs (measured, docs/lmi.md)."""
 
@@ -66,7 +66,7 @@ class DaqpBackend(Backend):
             try:
                 self._work = daqp_c.DaqpWorkspace(
                     qp.P, qp.q, qp.A, qp.hi, qp.lo, self.z, iter_limit=self.options.max_iter,
-                    primal_tol=_PRIMAL_TOL, time_limit=self.options.time_limit)
+                    primal_tol=PRIMAL_TOL, time_limit=self.options.time_limit)
             except RuntimeError:
                 self._work = None
             else:
@@ -79,7 +79,7 @@ class DaqpBackend(Backend):
             raise RuntimeError(f"daqp setup returned exit flag {flag}")
         settings = model.settings
         settings["iter_limit"] = self.options.max_iter
-        settings["primal_tol"] = _PRIMAL_TOL
+        settings["primal_tol"] = PRIMAL_TOL
         if self.options.time_limit > 0:
             settings["time_limit"] = self.options.time_limit
         model.settings = settings
@@ -133,7 +133,7 @@ class DaqpBackend(Backend):
     @property
     def row_tol(self) -> float:
         """DAQP's primal tolerance: a row violated by less is not added to the working set."""
-        return max(_PRIMAL_TOL, self.options.eps)
+        return max(PRIMAL_TOL, self.options.eps)
 
     def reset_warm_start(self) -> None:
         """Rebuild the model so no working set carries over."""

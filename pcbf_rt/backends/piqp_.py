@@ -13,7 +13,8 @@ iterations while the iterate was within 3e-11 of DAQP's answer, and 404 steps of
 campaign (seed 7) went to the relaxation. An iteration-limited solve that meets PIQP's own
 default tolerances (residuals and gap ≤ 1e-8: PIQP with its defaults would have stopped there)
 is therefore accepted, still through the row check. Measured on that campaign: 404 → 6 relaxed
-steps; the 399 answers accepted this way are within 2.9e-11 of DAQP's (max). The 250
+steps; on the runs that had hit the limit and every tenth other run, the 399 answers
+accepted this way are within 2.9e-11 of DAQP's (max). The 250
 iterations are still spent on such steps.
 """
 

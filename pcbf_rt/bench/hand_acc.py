@@ -28,12 +28,14 @@ from typing import Any
 
 import numpy as np
 
+from pcbf_rt.backends.daqp_ import PRIMAL_TOL
 from pcbf_rt.constraints.base import FloatArray
+from pcbf_rt.kstep import GUARD_TOL
 
 Leader = Callable[[float], float]
 _NINF = -math.inf
-_GUARD_FLOOR = -(1e-12 + 1e-8)
-"""The guard's threshold, as pcbf_rt.kstep's with DAQP: −(1e-12 + DAQP's primal tolerance)."""
+GUARD_FLOOR = -(GUARD_TOL + PRIMAL_TOL)
+"""The guard's threshold, pcbf_rt.kstep's with DAQP: −(1e-12 + DAQP's primal tolerance)."""
 
 
 class AccHand:
@@ -118,8 +120,8 @@ class AccHand:
         for _ in range(30):
             da, db = s * dt * a, s * dt * b
             p0n, v0n = p0 + da - 0.5 * db * db, v0 + db
-            if (d_next - (p0n + 0.5 * v0n * v0n) >= _GUARD_FLOOR and v0n >= _GUARD_FLOOR
-                    and self.v_max - v0n >= _GUARD_FLOOR):
+            if (d_next - (p0n + 0.5 * v0n * v0n) >= GUARD_FLOOR and v0n >= GUARD_FLOOR
+                    and self.v_max - v0n >= GUARD_FLOOR):
                 self.p0, self.v0 = p0n, v0n
                 return
             s *= 0.5
@@ -140,7 +142,7 @@ class AccFloor(AccHand):
         self.model.setup(self.H, self.q, self.A, self.hi, self.lo, np.zeros(9, dtype=np.int32))
         settings = self.model.settings
         settings["iter_limit"] = 4000
-        settings["primal_tol"] = 1e-8  # as pcbf_rt.backends.daqp_
+        settings["primal_tol"] = PRIMAL_TOL  # as pcbf_rt.backends.daqp_
         self.model.settings = settings
         self.failures = 0
 

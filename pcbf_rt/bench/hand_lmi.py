@@ -27,12 +27,12 @@ from typing import Any
 
 import numpy as np
 
-from pcbf_rt.bench.hand_acc import qpsolvers_tolerances, solve_qp_rows
+from pcbf_rt.backends.daqp_ import PRIMAL_TOL
+from pcbf_rt.bench.hand_acc import GUARD_FLOOR, qpsolvers_tolerances, solve_qp_rows
 from pcbf_rt.constraints.base import FloatArray
 
 _NINF = -math.inf
 _TOL = 1e-6
-_GUARD_FLOOR = -(1e-12 + 1e-8)  # pcbf_rt.kstep's threshold with DAQP (its primal tolerance)
 _STARTS = (2, 14, 26)
 _N_REFINE = 10
 Sym = tuple[float, float, float]
@@ -214,7 +214,7 @@ class LmiHand:
         for _ in range(30):
             h = s * dt
             kn = [ki + h * di for ki, di in zip(k, kd, strict=True)]
-            if all(_eig(*R)[0] >= _GUARD_FLOOR for R in _lmis(kn)):
+            if all(_eig(*R)[0] >= GUARD_FLOOR for R in _lmis(kn)):
                 self.k = kn
                 return
             s *= 0.5
@@ -251,7 +251,7 @@ class LmiFloor(LmiHand):
         self.model.setup(self.H, self.q, self.A, self.hi, self.lo, np.zeros(41, dtype=np.int32))
         settings = self.model.settings
         settings["iter_limit"] = 4000
-        settings["primal_tol"] = 1e-8  # as pcbf_rt.backends.daqp_
+        settings["primal_tol"] = PRIMAL_TOL  # as pcbf_rt.backends.daqp_
         self.model.settings = settings
 
     def reset(self) -> None:
