@@ -70,6 +70,7 @@ def test_prediction_replaces_the_kept_cut_nearest_to_it() -> None:
         c, sn = math.cos(th), math.sin(th)
         block._Z[s.first_slot + j, :4] = (sn * sn, -sn * c, -sn * c, c * c)
     s.filled = 3
+    s.slot_pq = [_pq(th) for th in kept]
     before = block._Z[s.first_slot:s.first_slot + 3, :4].copy()
     s.prev_pq, s.final_pq = _pq(0.7), _pq(0.75)  # predicts 0.8 + … ≈ 0.80: nearest is slot 1
     block._predict()
@@ -128,3 +129,87 @@ def test_prediction_halves_the_solves_of_the_4_2_replay_with_the_same_exact_cond
         assert flt.backend.cold_retries == 0
         solves[predict] = float(np.mean(n))
     assert solves[True] <= 1.2 and solves[False] >= 1.8, solves
+
+
+def _fixed_block(theta: float, n_refine: int = 3) -> LmiRows:
+    """A predicting block with R = I and ∂R/∂k = D, D's eigenvalue −1 along (−sin θ, cos θ)."""
+    c, s = math.cos(theta), math.sin(theta)
+    zeta, xi = np.array([-s, c]), np.array([c, s])
+    D = np.outer(xi, xi) - np.outer(zeta, zeta)
+    block = LmiRows([Fixed(np.eye(2), D[None])], 1.0, n_refine=n_refine, predict=True)
+    rows_after(block, 1, [])
+    return block
+
+
+def test_refinement_cut_almost_parallel_to_the_predicted_cut_overwrites_it() -> None:
+    """A refinement cut within 1e-3 rad (MERGE_COS) of the step's predicted cut takes the
+    predicted cut's slot instead of a row next to it (DAQP cycled, exit −2, on such pairs in
+    the seed-71 campaign, docs/lmi.md §2); a cut far from it takes a free slot as before."""
+    from pcbf_rt.constraints.lmi import MERGE_COS
+
+    assert math.isclose(math.acos(MERGE_COS), 1e-3, rel_tol=1e-9)
+    theta = 0.4
+    block = _fixed_block(theta)
+    s = block._states[0]
+    s.prev_pq = s.final_pq = _pq(theta + 2.5e-5)  # e's angle 5e-5 from the answer's
+    block._predict()
+    assert s.filled == 1 and s.pred_slot == 0
+    ctx = block._ctx
+    ctx.z[:] = (0.0, 2.0)  # M = I + 2D: λ_min = −1 along (−sin θ, cos θ)
+    assert block.refine(ctx)
+    assert s.filled == 1 and s.pred_slot == -1 and s.used == 1
+    c, sn = math.cos(theta), math.sin(theta)
+    assert np.allclose(block._Z[s.first_slot, :4], (sn * sn, -sn * c, -sn * c, c * c),
+                       rtol=0, atol=1e-14)
+    assert block._pen[s.first_slot + 1] == -np.inf  # the free slot stayed free
+    # the same answer against a prediction 0.01 rad away: a cut of its own
+    far = _fixed_block(theta)
+    sf = far._states[0]
+    sf.prev_pq = sf.final_pq = _pq(theta + 0.005)
+    far._predict()
+    far._ctx.z[:] = (0.0, 2.0)
+    assert far.refine(far._ctx)
+    assert sf.filled == 2 and sf.pred_slot == 0
+    assert sf.slot_pq[1] == pytest.approx(_pq(theta), abs=1e-14)
+
+
+def test_prediction_is_skipped_where_two_kept_cuts_already_surround_it() -> None:
+    """Two kept cuts within 1e-3 rad of the predicted direction: it replaces neither (it
+    would land a few 1e-5 rad from the other one — the pair DAQP cycled on in the seed-71
+    campaign, run 4860); the kept cuts stand in for it and the step has no predicted slot."""
+    block = _fixed_block(0.0, n_refine=3)
+    s = block._states[0]
+    kept = [0.3 + 1.5e-5, 0.3 - 2e-5, 1.2]
+    for j, th in enumerate(kept):
+        c, sn = math.cos(th), math.sin(th)
+        block._Z[s.first_slot + j, :4] = (sn * sn, -sn * c, -sn * c, c * c)
+    s.filled = 3
+    s.slot_pq = [_pq(th) for th in kept]
+    before = block._Z.copy()
+    s.prev_pq = s.final_pq = _pq(0.3)
+    block._predict()
+    assert np.array_equal(block._Z, before) and s.pred_slot == -1
+
+
+def test_seed_71_campaign_run_4860_solves_every_step_with_the_prediction() -> None:
+    """The LMI campaign (seed 71) run 4860 with the predicted cut: DAQP cycled (exit −2) on
+    two steps near t = 2.47 s, which the slack relaxation then answered, before the rules
+    above; now every step is optimal, the exact condition holds to tol at every kept answer,
+    and DAQP never restarts cold."""
+    from pcbf_rt.campaign import reference_signal
+    from pcbf_rt.models import lmi
+
+    ref = reference_signal("sinusoid", (-1.9907958030734147, 0.4576726188917346,
+                                        5.534008131313392, 2.926361629987484))
+    dt = 0.005
+    flt = SafetyFilter(lmi.make_problem(predict=True), dt=dt)
+    tol = flt.block("lmi").tol
+    lam_cols = [flt.report_names.index(f"{c}.lambda_min_exact") for c in ("R1", "R2", "R3")]
+    x = np.array(lmi.X0)
+    for i in range(round(lmi.HORIZON / dt)):
+        u = float(flt(x, np.array([ref.value(i * dt)]), i * dt)[0])
+        rec = flt.last
+        assert rec is not None and rec.status.value == "optimal", (i, rec)
+        assert min(rec.reports[lam_cols]) >= -tol
+        x = np.array([x[0] + dt * x[1] + 0.5 * dt * dt * u, x[1] + dt * u])
+    assert flt.backend.cold_retries == 0

@@ -53,6 +53,13 @@ from pcbf_rt.constraints.lmi_small import lam_min2, proj2
 from pcbf_rt.constraints.matrix_constraint import LmiConstraint, MatrixConstraint, sym_eig
 from pcbf_rt.errors import ModelError
 
+MERGE_COS = math.cos(1e-3)
+"""Cosine of the closest angle (in e = (cos 2θ, sin 2θ)) that a predicting 2×2 LMI lets its
+predicted cut come to another of its cuts: a refinement cut closer to the step's predicted
+cut overwrites it (:meth:`LmiRows._predict_slot`), and a prediction with two kept cuts
+closer is not written (:meth:`LmiRows._predict`). DAQP cycled (exit −2) on pairs 5e-5 rad
+apart (seed-71 campaign, 46 of 5,000 runs); with the rule, none of the 5,000 (docs/lmi.md §2)."""
+
 __all__ = ["DEFAULT_N_REFINE", "DEFAULT_TOL", "LmiConstraint", "LmiRows", "MatrixConstraint",
            "default_n_refine",
            "sym_eig"]
@@ -95,15 +102,20 @@ class LmiRows(LmiLayout):
         With e = (cos 2θ, sin 2θ) = 2(p, q) of λ_min's eigenvector of M at the last two steps'
         answers (``final_pq``, ``prev_pq``), the prediction advances the angle by its last
         step, e_pred = e₁²·ē₀ (unit complex numbers; e₁ alone after one step). It replaces the
-        kept cut nearest to it (largest (ζ_jᵀζ)² = Z_j·vec(ζζᵀ)), or takes a free slot while
+        kept cut nearest to it (largest e_j·e_pred, i.e. (ζ_jᵀζ)²), or takes a free slot while
         none is kept: a second cut almost parallel to a kept one made DAQP cycle (exit −2,
-        measured in campaigns). Any direction gives a cut the exact condition implies, so
+        measured in campaigns). So the prediction is not written at all where a second kept
+        cut is also within :data:`MERGE_COS` of it (the kept cuts then stand in for it), and
+        :meth:`refine` overwrites the predicted cut with a refinement cut that close to it
+        (:meth:`_predict_slot`). Any direction gives a cut the exact condition implies, so
         this only moves the relaxation; it saves most re-solves where an active LMI's null
-        direction turns smoothly (docs/lmi.md §2).
+        direction turns smoothly (docs/lmi.md §2). Floats only (the slots' directions are
+        kept as ``slot_pq``).
         """
         Zf, C = self._Zf, self._C
         for s in self._pred_states:
             fin = s.final_pq
+            s.pred_slot = -1
             if fin is None:
                 continue
             p, q = fin
@@ -115,16 +127,25 @@ class LmiRows(LmiLayout):
                 n = math.hypot(x, y)
                 if n > 0.0:
                     p, q = 0.5 * (x / n), 0.5 * (y / n)
-            v = s.pred
-            v[0], v[1], v[2], v[3] = 0.5 - p, -q, -q, 0.5 + p
-            if s.filled:
-                np.matmul(s.Z_slots, v, out=s.slack)  # (ζ_jᵀζ)², 0 on free slots
-                slot = int(s.slack.argmax())
+            pqs = s.slot_pq
+            if pqs:
+                slot, best, second = 0, -2.0, -2.0
+                for j, (pj, qj) in enumerate(pqs):  # ¼ e_j·e_pred, nearest = largest
+                    dot = pj * p + qj * q
+                    if dot > best:
+                        slot, best, second = j, dot, best
+                    elif dot > second:
+                        second = dot
+                if 4.0 * second > MERGE_COS:  # two kept cuts are the prediction already
+                    continue
+                pqs[slot] = (p, q)
             else:
                 slot = self._slot(s)
+                pqs.append((p, q))
                 self._pen_f[s.first_slot + slot] = 0.0
+            s.pred_slot, s.pred_pq = slot, (p, q)
             i = (s.first_slot + slot) * C + s.off
-            Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = v[0], v[1], v[2], v[3]
+            Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = 0.5 - p, -q, -q, 0.5 + p
 
     def _fill_floats(self, ks: list[float], t: float) -> None:
         """R, ∂R/∂k and rhs of every (2×2) LMI from ``evaluate2``, in one write; eigen-cuts."""
@@ -274,7 +295,11 @@ class LmiRows(LmiLayout):
             if not s.small:
                 self._add_cuts(s)
                 continue
-            row = s.first_slot + self._slot(s)
+            if s.predicts:
+                slot = self._predict_slot(s, p, q)
+            else:
+                slot = self._slot(s)
+            row = s.first_slot + slot
             z_row, a_row = self._row_views[row]
             # vec(ζζᵀ) of λ_min's eigenvector ζ, written on floats
             xx, xy, yy = 0.5 - p, -q, 0.5 + p
@@ -287,6 +312,33 @@ class LmiRows(LmiLayout):
             self._pen_f[row] = 0.0
             s.used += 1
         return changed
+
+    def _predict_slot(self, s: LmiState, p: float, q: float) -> int:
+        """The slot for a predicting LMI's new cut (p, q); keeps ``slot_pq`` up to date.
+
+        A cut almost parallel to this step's predicted cut (e·e_pred > :data:`MERGE_COS`)
+        overwrites it instead of taking a row next to it: DAQP cycled (exit −2) on the nearly
+        parallel pair, the predicted cut within a few 1e-5 rad of the refinement cut, in 46 of
+        5,000 campaign runs (docs/lmi.md §2). The refinement cut is the exact condition's own
+        direction at the answer, the predicted one a guess, so nothing the exact answer needs
+        is lost; the refinement's criterion is unchanged.
+        """
+        ps = s.pred_slot
+        if ps >= 0:
+            pp, qp = s.pred_pq
+            if 4.0 * (p * pp + q * qp) > MERGE_COS:
+                s.pred_slot = -1
+                s.slot_pq[ps] = (p, q)
+                return ps
+        slot = self._slot(s)
+        if slot == ps:
+            s.pred_slot = -1
+        pqs = s.slot_pq
+        if slot < len(pqs):
+            pqs[slot] = (p, q)
+        else:
+            pqs.append((p, q))
+        return slot
 
     def _add_cuts(self, s: LmiState) -> None:
         """Cuts of the eigenvectors of M (``_lam_min``'s s.wM, s.VM) with eigenvalue < −tol.

@@ -75,6 +75,13 @@ class LmiState:
         """(p, q) of λ_min's eigenvector of M at the last refinement pass (``proj2``)."""
         self.prev_pq: tuple[float, float] | None = None
         """The same one step earlier (the prediction extrapolates from both)."""
+        self.slot_pq: list[tuple[float, float]] = []
+        """(p, q) of the cut held by each filled refinement slot (a predicting LMI's; the
+        prediction's nearest kept cut is found on these floats)."""
+        self.pred_slot = -1
+        """The slot holding this step's predicted cut, −1 once a refinement cut took it."""
+        self.pred_pq = (0.0, 0.0)
+        """(p, q) of this step's predicted cut."""
         self.cols: tuple[int, ...] = ()
         # views into the block's stacked buffers, set by LmiRows.pattern
         self.R: FloatArray = np.zeros((r, r))
@@ -93,8 +100,6 @@ class LmiState:
         self.VM = np.zeros((r, r))
         self.ZZ = np.zeros((r, r))
         self.slack = np.zeros(n_refine)
-        self.pred = np.zeros(r * r)
-        """vec(ζζᵀ) of the predicted direction (2×2 LMIs of a predicting block)."""
         self.guard_R = np.zeros((r, r))
         self.small = r == 2
         """Closed-form 2×2 eigen-decompositions on floats (``lmi_small.proj2``)."""
@@ -291,3 +296,5 @@ class LmiLayout(RowBlock):
             self._pen[rows] = -INF
             s.lam_at = (None, 0.0)
             s.final_pq = s.prev_pq = None
+            s.slot_pq.clear()
+            s.pred_slot = -1
