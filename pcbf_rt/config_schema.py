@@ -104,7 +104,7 @@ MODEL_TABLES: dict[str, Table] = {
             _LMI["gamma_R"]),
         Key("n_refine", Integer(ge=0), "refinement cut rows per LMI (design §4)",
             _LMI["n_refine"]),
-        Key("predict", Boolean(), "experimental: a predicted cut per LMI along its null "
+        Key("predict", Boolean(), "a predicted cut per LMI along its null "
             "direction extrapolated from the last two steps (docs/lmi.md §2)", _LMI["predict"]),
         Key("lqr_Q", Matrix(2, 2), "LQR state weight giving P(0), K(0) (default: identity)",
             None),

@@ -39,23 +39,48 @@ def _pq(theta: float) -> tuple[float, float]:
     return 0.5 - s * s, s * c
 
 
+def _keep(block: LmiRows, thetas: list[float]) -> None:
+    """Give the block's LMI kept cuts along (−sin θ, cos θ) in its first slots."""
+    s = block._states[0]
+    for j, th in enumerate(thetas):
+        c, sn = math.cos(th), math.sin(th)
+        block._Z[s.first_slot + j, :4] = (sn * sn, -sn * c, -sn * c, c * c)
+        block._pen[s.first_slot + j] = 0.0
+    s.filled = len(thetas)
+    s.slot_pq = [_pq(th) for th in thetas]
+
+
 @pytest.mark.parametrize(("theta0", "theta1"), [(0.1, 0.13), (1.5, 1.62), (-0.7, -0.9),
                                                 (3.1, 3.2)])
 def test_prediction_advances_the_null_direction_by_its_last_step(theta0: float,
                                                                  theta1: float) -> None:
     """From directions at angles θ0, θ1 the predicted cut's direction is at 2θ1 − θ0 (as a
-    projector: rounding of a few operations on unit numbers, 1e-14); with no kept cut it
-    takes the first free slot, which holds a cut from then on."""
+    projector: rounding of a few operations on unit numbers, 1e-14), written over the LMI's
+    one kept cut (a second slot stays free)."""
     block = LmiRows([Fixed(np.eye(2), np.zeros((1, 2, 2)))], 1.0, n_refine=2, predict=True)
     rows_after(block, 1, [])
+    _keep(block, [theta1 + 1.0])
     s = block._states[0]
     s.prev_pq, s.final_pq = _pq(theta0), _pq(theta1)
     block._predict()
     got = block._Z[s.first_slot, :4]
     c, sn = math.cos(2 * theta1 - theta0), math.sin(2 * theta1 - theta0)
     assert np.allclose(got, (sn * sn, -sn * c, -sn * c, c * c), rtol=0, atol=1e-14)
-    assert s.filled == 1 and block._pen[s.first_slot] == 0.0
-    assert block._pen[s.first_slot + 1] == -np.inf
+    assert s.filled == 1 and s.pred_slot == 0 and block._pen[s.first_slot + 1] == -np.inf
+
+
+def test_no_prediction_for_an_lmi_refinement_never_cut() -> None:
+    """An LMI without a kept cut gets no predicted cut (and no row to re-evaluate): its
+    slots stay free (−∞), though its direction history is kept for when it needs one."""
+    block = LmiRows([Fixed(np.eye(2), np.zeros((1, 2, 2)))], 1.0, n_refine=2, predict=True)
+    rows_after(block, 1, [])
+    s = block._states[0]
+    s.prev_pq, s.final_pq = _pq(0.1), _pq(0.13)
+    before = block._Z.copy()
+    block._predict()
+    assert np.array_equal(block._Z, before) and s.filled == 0 and s.pred_slot == -1
+    assert s.prev_pq == _pq(0.13)
+    assert np.all(block._pen[s.first_slot:s.first_slot + 2] == -np.inf)
 
 
 def test_prediction_replaces_the_kept_cut_nearest_to_it() -> None:
@@ -65,12 +90,7 @@ def test_prediction_replaces_the_kept_cut_nearest_to_it() -> None:
     block = LmiRows([Fixed(np.eye(2), np.zeros((1, 2, 2)))], 1.0, n_refine=3, predict=True)
     rows_after(block, 1, [])
     s = block._states[0]
-    kept = [0.0, 0.8, 2.0]  # directions of three kept cuts
-    for j, th in enumerate(kept):
-        c, sn = math.cos(th), math.sin(th)
-        block._Z[s.first_slot + j, :4] = (sn * sn, -sn * c, -sn * c, c * c)
-    s.filled = 3
-    s.slot_pq = [_pq(th) for th in kept]
+    _keep(block, [0.0, 0.8, 2.0])  # directions of three kept cuts
     before = block._Z[s.first_slot:s.first_slot + 3, :4].copy()
     s.prev_pq, s.final_pq = _pq(0.7), _pq(0.75)  # predicts 0.8 + … ≈ 0.80: nearest is slot 1
     block._predict()
@@ -150,6 +170,7 @@ def test_refinement_cut_almost_parallel_to_the_predicted_cut_overwrites_it() -> 
     assert math.isclose(math.acos(MERGE_COS), 1e-3, rel_tol=1e-9)
     theta = 0.4
     block = _fixed_block(theta)
+    _keep(block, [theta + 1.5])  # the prediction goes over it
     s = block._states[0]
     s.prev_pq = s.final_pq = _pq(theta + 2.5e-5)  # e's angle 5e-5 from the answer's
     block._predict()
@@ -164,6 +185,7 @@ def test_refinement_cut_almost_parallel_to_the_predicted_cut_overwrites_it() -> 
     assert block._pen[s.first_slot + 1] == -np.inf  # the free slot stayed free
     # the same answer against a prediction 0.01 rad away: a cut of its own
     far = _fixed_block(theta)
+    _keep(far, [theta + 1.5])
     sf = far._states[0]
     sf.prev_pq = sf.final_pq = _pq(theta + 0.005)
     far._predict()
@@ -179,12 +201,7 @@ def test_prediction_is_skipped_where_two_kept_cuts_already_surround_it() -> None
     campaign, run 4860); the kept cuts stand in for it and the step has no predicted slot."""
     block = _fixed_block(0.0, n_refine=3)
     s = block._states[0]
-    kept = [0.3 + 1.5e-5, 0.3 - 2e-5, 1.2]
-    for j, th in enumerate(kept):
-        c, sn = math.cos(th), math.sin(th)
-        block._Z[s.first_slot + j, :4] = (sn * sn, -sn * c, -sn * c, c * c)
-    s.filled = 3
-    s.slot_pq = [_pq(th) for th in kept]
+    _keep(block, [0.3 + 1.5e-5, 0.3 - 2e-5, 1.2])
     before = block._Z.copy()
     s.prev_pq = s.final_pq = _pq(0.3)
     block._predict()

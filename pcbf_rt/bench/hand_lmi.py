@@ -9,7 +9,9 @@ inline in plain Python floats for this one problem. z = (u, ḃ, Ṗ11, Ṗ12, �
   each with its two eigen-cuts ξᵀ(Σ_l ∂R/∂k_l k̇_l)ξ ≥ −γ_R λ(R) and ten refinement slots: a
   cut is added while λ_min(Ṙ(k̇*) + γ_R R) < −1e-6 (up to ten re-solves) into a free slot, else
   over the kept cut slackest at the answer; kept cuts are re-evaluated at each step's k (warm
-  cuts, as ``pcbf_rt.constraints.lmi``) and never parked again;
+  cuts, as ``pcbf_rt.constraints.lmi``) and never parked again; with ``predict`` (the
+  library's default) each step first writes the null direction extrapolated from the last two
+  answers over the nearest kept cut, under the library's rules (``MERGE_COS``);
 * rows 38–40: |Ṗ_l| ≤ κ;
 
 with ∂R/∂k written out analytically, 2×2 eigen-decompositions in closed form, the Euler step
@@ -29,7 +31,8 @@ import numpy as np
 
 from pcbf_rt.backends.daqp_ import PRIMAL_TOL
 from pcbf_rt.bench.hand_acc import GUARD_FLOOR, qpsolvers_tolerances, solve_qp_rows
-from pcbf_rt.constraints.base import FloatArray
+from pcbf_rt.constraints.base import FloatArray, flat_view
+from pcbf_rt.constraints.lmi import MERGE_COS
 
 _NINF = -math.inf
 _TOL = 1e-6
@@ -110,9 +113,11 @@ class LmiHand:
     """
 
     def __init__(self, dt: float, k0: FloatArray, *, mu: float = 0.2, gamma_h: float = 5.0,
-                 gamma_R: float = 5.0, kappa: float = 5.0, refine: bool = True) -> None:
+                 gamma_R: float = 5.0, kappa: float = 5.0, refine: bool = True,
+                 predict: bool = True) -> None:
         """Allocate the rows once; ``k0`` = (b, P11, P12, P22, K1, K2)."""
         self.dt, self.gh, self.gR, self.kappa, self.refine = dt, gamma_h, gamma_R, kappa, refine
+        self.predict = predict and refine
         self.k0 = [float(v) for v in k0]
         self.H = np.diag([2.0] + [2.0 * mu] * 6)
         self.A = np.zeros((41, 7))
@@ -128,6 +133,7 @@ class LmiHand:
         # kept refinement cuts (warm cuts, as pcbf_rt.constraints.lmi): per LMI the slots'
         # vec(ζζᵀ), how many are filled, and ∂R/∂k as (6, 4) for re-evaluating them
         self.Z = np.zeros((3, _N_REFINE, 4))
+        self._Zf = flat_view(self.Z)
         self.filled = [0, 0, 0]
         self.D = np.zeros((3, 6, 4))
         self.slack = np.zeros(_N_REFINE)
@@ -138,6 +144,13 @@ class LmiHand:
         """Back to k0 with no kept cuts."""
         self.k = list(self.k0)
         self.used, self.filled = [0, 0, 0], [0, 0, 0]
+        # the prediction's state per LMI: (p, q) of the null direction at the last two
+        # answers, of each kept cut, and the slot of this step's predicted cut (−1: none)
+        self.final: list[tuple[float, float] | None] = [None, None, None]
+        self.prev: list[tuple[float, float] | None] = [None, None, None]
+        self.pqs: list[list[tuple[float, float]]] = [[], [], []]
+        self.pred_slot = [-1, -1, -1]
+        self.pred_pq = [(0.0, 0.0)] * 3
         self.Z[:] = 0.0
         self.A[2:38] = 0.0
         self.lo[2:38] = _NINF
@@ -165,6 +178,8 @@ class LmiHand:
             A[start + 1, 1:] = _cut(i, k, c, s)
             lo[start], lo[start + 1] = -g * w0, -g * w1_
             self.used[i] = 0
+            if self.predict:
+                self._predict(i)
             f = self.filled[i]
             if f:  # re-evaluate the kept cuts at this step's k
                 D = self.D[i]
@@ -175,6 +190,39 @@ class LmiHand:
                 lo[start + 2:start + 2 + f] = Z @ np.array([-g * r11, -g * r12, -g * r12,
                                                             -g * r22])
         self.q[0] = -2.0 * u_ref
+
+    def _predict(self, i: int) -> None:
+        """LMI i's predicted cut: e_pred = e₁²·ē₀ over the nearest kept cut (library rules)."""
+        self.pred_slot[i] = -1
+        fin = self.final[i]
+        if fin is None:
+            return
+        prev, self.prev[i] = self.prev[i], fin
+        pqs = self.pqs[i]
+        if not pqs:  # no kept cut yet
+            return
+        p, q = fin
+        if prev is not None and prev is not fin:
+            a, b, c, d = 2.0 * p, 2.0 * q, 2.0 * prev[0], 2.0 * prev[1]
+            re, im = a * c + b * d, b * c - a * d
+            x, y = a * re - b * im, a * im + b * re
+            n = math.hypot(x, y)
+            if n > 0.0:
+                p, q = 0.5 * (x / n), 0.5 * (y / n)
+        slot, best, second = 0, -2.0, -2.0
+        for j, (pj, qj) in enumerate(pqs):  # nearest: largest e_j·e_pred
+            dot = pj * p + qj * q
+            if dot > best:
+                slot, best, second = j, dot, best
+            elif dot > second:
+                second = dot
+        if 4.0 * second > MERGE_COS:
+            return
+        pqs[slot] = (p, q)
+        o = (i * _N_REFINE + slot) * 4
+        Zf = self._Zf
+        Zf[o], Zf[o + 1], Zf[o + 2], Zf[o + 3] = 0.5 - p, -q, -q, 0.5 + p
+        self.pred_slot[i], self.pred_pq[i] = slot, (p, q)
 
     def add_cuts(self, z: FloatArray) -> bool:
         """Refinement: the cut of λ_min(Ṙ(k̇*) + γ_R R) for every LMI where it is < −tol."""
@@ -187,16 +235,29 @@ class LmiHand:
                 continue
             m11, m12, m22 = _rate(i, k, kd, g, R[i])
             w0, _, c, s, _ = _eig(m11, m12, m22)
+            p, q = 0.5 - s * s, s * c  # ζζᵀ = (½ − p, −q, −q, ½ + p) for ζ = (−s, c)
+            self.final[i] = (p, q)
             if w0 >= -_TOL:
                 continue
             z1, z2 = -s, c
             r11, r12, r22 = R[i]
-            f = self.filled[i]
-            if f < _N_REFINE:  # a free slot, else the kept cut slackest at the answer
+            f, ps = self.filled[i], self.pred_slot[i]
+            pp, qp = self.pred_pq[i]
+            if ps >= 0 and 4.0 * (p * pp + q * qp) > MERGE_COS:  # over the predicted cut
+                slot, self.pred_slot[i] = ps, -1
+            elif f < _N_REFINE:  # a free slot, else the kept cut slackest at the answer
                 slot, self.filled[i] = f, f + 1
             else:
                 np.matmul(self.Z[i], [m11, m12, m12, m22], out=self.slack)
                 slot = int(np.argmax(self.slack))
+                if slot == ps:
+                    self.pred_slot[i] = -1
+            if self.predict:
+                pqs = self.pqs[i]
+                if slot < len(pqs):
+                    pqs[slot] = (p, q)
+                else:
+                    pqs.append((p, q))
             z12 = z1 * z2
             self.Z[i, slot] = (z1 * z1, z12, z12, z2 * z2)
             row = start + 2 + slot

@@ -16,7 +16,7 @@ larger than 2×2, one per eigenvalue below −tol) and the QP is re-solved warm.
 r + n_refine rows from compile time, so the sparsity never changes: a new cut takes a free
 refinement slot, else the kept cut slackest at the answer;
 kept cuts stay and are re-evaluated at every later step's k (warm cuts, :meth:`LmiRows.fill`);
-slots never used keep lower bound −∞. Optionally (``predict=True``, experimental) a 2×2 LMI's
+slots never used keep lower bound −∞. By default (``predict=True``) a 2×2 LMI's
 null direction extrapolated from the last two answers replaces its nearest kept cut at each
 step (:meth:`LmiRows._predict`), which removes most re-solves (docs/lmi.md §2).
 
@@ -102,10 +102,11 @@ class LmiRows(LmiLayout):
         With e = (cos 2θ, sin 2θ) = 2(p, q) of λ_min's eigenvector of M at the last two steps'
         answers (``final_pq``, ``prev_pq``), the prediction advances the angle by its last
         step, e_pred = e₁²·ē₀ (unit complex numbers; e₁ alone after one step). It replaces the
-        kept cut nearest to it (largest e_j·e_pred, i.e. (ζ_jᵀζ)²), or takes a free slot while
-        none is kept: a second cut almost parallel to a kept one made DAQP cycle (exit −2,
-        measured in campaigns). So the prediction is not written at all where a second kept
-        cut is also within :data:`MERGE_COS` of it (the kept cuts then stand in for it), and
+        kept cut nearest to it (largest e_j·e_pred, i.e. (ζ_jᵀζ)²); an LMI without a kept cut
+        (refinement never needed one) gets none, and no extra row to re-evaluate. It never
+        takes a row of its own: a second cut almost parallel to a kept one made DAQP cycle
+        (exit −2, measured in campaigns). So the prediction is not written at all where a
+        second kept cut is also within :data:`MERGE_COS` of it (the kept cuts stand in), and
         :meth:`refine` overwrites the predicted cut with a refinement cut that close to it
         (:meth:`_predict_slot`). Any direction gives a cut the exact condition implies, so
         this only moves the relaxation; it saves most re-solves where an active LMI's null
@@ -118,8 +119,11 @@ class LmiRows(LmiLayout):
             s.pred_slot = -1
             if fin is None:
                 continue
-            p, q = fin
             prev, s.prev_pq = s.prev_pq, fin
+            pqs = s.slot_pq
+            if not pqs:  # refinement has not needed a cut of this LMI yet
+                continue
+            p, q = fin
             if prev is not None and prev is not fin:
                 a, b, c, d = 2.0 * p, 2.0 * q, 2.0 * prev[0], 2.0 * prev[1]
                 re, im = a * c + b * d, b * c - a * d  # e₁·ē₀
@@ -127,22 +131,16 @@ class LmiRows(LmiLayout):
                 n = math.hypot(x, y)
                 if n > 0.0:
                     p, q = 0.5 * (x / n), 0.5 * (y / n)
-            pqs = s.slot_pq
-            if pqs:
-                slot, best, second = 0, -2.0, -2.0
-                for j, (pj, qj) in enumerate(pqs):  # ¼ e_j·e_pred, nearest = largest
-                    dot = pj * p + qj * q
-                    if dot > best:
-                        slot, best, second = j, dot, best
-                    elif dot > second:
-                        second = dot
-                if 4.0 * second > MERGE_COS:  # two kept cuts are the prediction already
-                    continue
-                pqs[slot] = (p, q)
-            else:
-                slot = self._slot(s)
-                pqs.append((p, q))
-                self._pen_f[s.first_slot + slot] = 0.0
+            slot, best, second = 0, -2.0, -2.0
+            for j, (pj, qj) in enumerate(pqs):  # ¼ e_j·e_pred, nearest = largest
+                dot = pj * p + qj * q
+                if dot > best:
+                    slot, best, second = j, dot, best
+                elif dot > second:
+                    second = dot
+            if 4.0 * second > MERGE_COS:  # two kept cuts are the prediction already
+                continue
+            pqs[slot] = (p, q)
             s.pred_slot, s.pred_pq = slot, (p, q)
             i = (s.first_slot + slot) * C + s.off
             Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = 0.5 - p, -q, -q, 0.5 + p

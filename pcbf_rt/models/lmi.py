@@ -328,7 +328,7 @@ def make_problem(
     gamma_h: float = DEFAULT_GAMMA_H,
     gamma_R: float = DEFAULT_GAMMA_R,
     n_refine: int = DEFAULT_N_REFINE,
-    predict: bool = False,
+    predict: bool = True,
     lqr_Q: object = None,
     lqr_R: object = None,
     b0: float = 1e-6,
@@ -342,7 +342,7 @@ def make_problem(
         gamma_h: Gain of α(h) = γ_h·h [1/s].
         gamma_R: Gain of the LMI condition Ṙ + γ_R R ⪰ 0 (eq. 25) [1/s].
         n_refine: Refinement rows per LMI.
-        predict: Predicted cut per LMI (``LmiRows``; experimental, docs/lmi.md §2).
+        predict: Predicted cut per LMI (``LmiRows``, the default; docs/lmi.md §2).
         lqr_Q: LQR state weight for k(0) (default I).
         lqr_R: LQR input weight for k(0) (default 1).
         b0: Initial b (paper: 1e-6).
