@@ -230,3 +230,22 @@ def test_seed_71_campaign_run_4860_solves_every_step_with_the_prediction() -> No
         assert min(rec.reports[lam_cols]) >= -tol
         x = np.array([x[0] + dt * x[1] + 0.5 * dt * dt * u, x[1] + dt * u])
     assert flt.backend.cold_retries == 0
+
+
+def test_no_prediction_for_an_lmi_not_binding_at_the_last_answer() -> None:
+    """λ_min(Ṙ + γ_R R) at the last answer above PREDICT_SLACK·tol (1e-3 at the default tol):
+    the LMI's condition did not bind, so its null direction bounds nothing and the kept cuts
+    stay as they are; at 0 (binding) the same state gets its predicted cut."""
+    from pcbf_rt.constraints.lmi import PREDICT_SLACK
+
+    for lam, predicted in ((2.0 * PREDICT_SLACK * 1e-6, False), (0.0, True)):
+        block = LmiRows([Fixed(np.eye(2), np.zeros((1, 2, 2)))], 1.0, n_refine=2, tol=1e-6,
+                        predict=True)
+        rows_after(block, 1, [])
+        _keep(block, [1.0])
+        s = block._states[0]
+        s.prev_pq, s.final_pq, s.final_lam = _pq(0.1), _pq(0.13), lam
+        before = block._Z.copy()
+        block._predict()
+        assert (not np.array_equal(block._Z, before)) is predicted
+        assert (s.pred_slot == 0) is predicted

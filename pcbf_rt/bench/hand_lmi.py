@@ -32,7 +32,7 @@ import numpy as np
 from pcbf_rt.backends.daqp_ import PRIMAL_TOL
 from pcbf_rt.bench.hand_acc import GUARD_FLOOR, qpsolvers_tolerances, solve_qp_rows
 from pcbf_rt.constraints.base import FloatArray, flat_view
-from pcbf_rt.constraints.lmi import MERGE_COS
+from pcbf_rt.constraints.lmi import MERGE_COS, PREDICT_SLACK
 
 _NINF = -math.inf
 _TOL = 1e-6
@@ -148,6 +148,7 @@ class LmiHand:
         # answers, of each kept cut, and the slot of this step's predicted cut (−1: none)
         self.final: list[tuple[float, float] | None] = [None, None, None]
         self.prev: list[tuple[float, float] | None] = [None, None, None]
+        self.final_lam = [0.0, 0.0, 0.0]
         self.pqs: list[list[tuple[float, float]]] = [[], [], []]
         self.pred_slot = [-1, -1, -1]
         self.pred_pq = [(0.0, 0.0)] * 3
@@ -199,7 +200,7 @@ class LmiHand:
             return
         prev, self.prev[i] = self.prev[i], fin
         pqs = self.pqs[i]
-        if not pqs:  # no kept cut yet
+        if not pqs or self.final_lam[i] > PREDICT_SLACK * _TOL:  # never cut, or not binding
             return
         p, q = fin
         if prev is not None and prev is not fin:
@@ -236,7 +237,7 @@ class LmiHand:
             m11, m12, m22 = _rate(i, k, kd, g, R[i])
             w0, _, c, s, _ = _eig(m11, m12, m22)
             p, q = 0.5 - s * s, s * c  # ζζᵀ = (½ − p, −q, −q, ½ + p) for ζ = (−s, c)
-            self.final[i] = (p, q)
+            self.final[i], self.final_lam[i] = (p, q), w0
             if w0 >= -_TOL:
                 continue
             z1, z2 = -s, c

@@ -60,6 +60,16 @@ cut overwrites it (:meth:`LmiRows._predict_slot`), and a prediction with two kep
 closer is not written (:meth:`LmiRows._predict`). DAQP cycled (exit −2) on pairs 5e-5 rad
 apart (seed-71 campaign, 46 of 5,000 runs); with the rule, none of the 5,000 (docs/lmi.md §2)."""
 
+PREDICT_SLACK = 1e3
+"""A 2×2 LMI gets a predicted cut only if λ_min(Ṙ + γ_R R) at the last answer was ≤
+PREDICT_SLACK·tol, i.e. its condition was (nearly) binding. Measured on the §4.2 replay (500
+steps): λ_min there is either within ±1e-6 of 0 or above 0.1 (R1: 438 steps, R2: 227, R3:
+361), and a step after one above 1e-3 needed a refinement cut 4 times in 1,026, so the
+prediction would have been wasted on two LMIs in three."""
+
+_NO_LAM: tuple[list[float] | None, float] = (None, 0.0)
+"""``LmiState.lam_at`` before refine has evaluated M this step."""
+
 __all__ = ["DEFAULT_N_REFINE", "DEFAULT_TOL", "LmiConstraint", "LmiRows", "MatrixConstraint",
            "default_n_refine",
            "sym_eig"]
@@ -103,7 +113,8 @@ class LmiRows(LmiLayout):
         answers (``final_pq``, ``prev_pq``), the prediction advances the angle by its last
         step, e_pred = e₁²·ē₀ (unit complex numbers; e₁ alone after one step). It replaces the
         kept cut nearest to it (largest e_j·e_pred, i.e. (ζ_jᵀζ)²); an LMI without a kept cut
-        (refinement never needed one) gets none, and no extra row to re-evaluate. It never
+        (refinement never needed one) gets none, and no extra row to re-evaluate, nor one
+        whose condition did not bind at the last answer (:data:`PREDICT_SLACK`). It never
         takes a row of its own: a second cut almost parallel to a kept one made DAQP cycle
         (exit −2, measured in campaigns). So the prediction is not written at all where a
         second kept cut is also within :data:`MERGE_COS` of it (the kept cuts stand in), and
@@ -114,6 +125,7 @@ class LmiRows(LmiLayout):
         kept as ``slot_pq``).
         """
         Zf, C = self._Zf, self._C
+        slack = PREDICT_SLACK * self.tol
         for s in self._pred_states:
             fin = s.final_pq
             s.pred_slot = -1
@@ -121,7 +133,7 @@ class LmiRows(LmiLayout):
                 continue
             prev, s.prev_pq = s.prev_pq, fin
             pqs = s.slot_pq
-            if not pqs:  # refinement has not needed a cut of this LMI yet
+            if not pqs or s.final_lam > slack:  # never cut, or not binding at the last answer
                 continue
             p, q = fin
             if prev is not None and prev is not fin:
@@ -150,7 +162,8 @@ class LmiRows(LmiLayout):
         g, n2 = self.gamma, self._n2
         Rs: list[float] = []
         Ds: list[float] = []
-        for s, evaluate2 in self._float_plan:
+        Zb, hypot = self._Z_bytes, math.hypot
+        for s, evaluate2, pack_eig, eig_at in self._float_plan:
             try:
                 v = evaluate2(ks, t)
             except ModelError:
@@ -168,9 +181,17 @@ class LmiRows(LmiLayout):
             Ds += d12
             Ds += d12
             Ds += v[5::3]
-            self._eigen_cuts2(s, r11, r12, r22)
+            # eigenvalues and eigen-cut rows: _eigen_cuts2 (proj2) written out, same operations
+            mean, half = 0.5 * (r11 + r22), 0.5 * (r11 - r22)
+            rad = hypot(half, r12)
+            if rad > 0.0:
+                p, q = 0.5 * (half / rad), 0.5 * (r12 / rad)
+            else:
+                p, q = math.copysign(0.5, half), 0.0
+            s.eig2 = (mean - rad, mean + rad)
+            pack_eig(Zb, eig_at, 0.5 - p, -q, -q, 0.5 + p, 0.5 + p, q, q, 0.5 - p)
             s.used = 0
-            s.lam_at = (None, 0.0)
+            s.lam_at = _NO_LAM
         self._rhs_l = rhs = [-g * r for r in Rs]
         self._pack_data.pack_into(self._data_bytes, 0, *Rs, *Ds, *rhs)
 
@@ -198,7 +219,7 @@ class LmiRows(LmiLayout):
                 np.multiply(V[:, None, :], V[None, :, :], out=s.W3)  # W[:, j] = vec(ξ_jξ_jᵀ)
                 self._Z[s.row0:s.row0 + s.r, s.off:s.off + s.rr] = s.W.T
             s.used = 0
-            s.lam_at = (None, 0.0)
+            s.lam_at = _NO_LAM
         rhs = self._rhs
         np.multiply(self._Rv, -self.gamma, out=rhs)
         if self._time_varying:
@@ -212,8 +233,8 @@ class LmiRows(LmiLayout):
         One struct write; its padding zeroes the other LMIs' columns of these two rows, which
         are zero (Z is block-diagonal).
         """
-        ef = s.eig_f
-        ef[0], ef[1], p, q = proj2(r11, r12, r22)
+        lo, hi, p, q = proj2(r11, r12, r22)
+        s.eig2 = (lo, hi)
         s.pack_eig.pack_into(self._Z_bytes, s.eig_rows_at, 0.5 - p, -q, -q, 0.5 + p,
                              0.5 + p, q, q, 0.5 - p)
 
@@ -276,14 +297,22 @@ class LmiRows(LmiLayout):
         kd = kdot.tolist()
         Ml = self._rates(kdot)
         changed = False
+        hypot = math.hypot
         for s in self._states:
             if s.used >= s.n_refine:
                 continue
-            if s.small:
+            if s.small:  # proj2 of M written out (same operations)
                 o = s.off
-                lam, _, p, q = proj2(Ml[o], Ml[o + 1], Ml[o + 3])
+                m11, m12, m22 = Ml[o], Ml[o + 1], Ml[o + 3]
+                half = 0.5 * (m11 - m22)
+                rad = hypot(half, m12)
+                lam = 0.5 * (m11 + m22) - rad
+                if rad > 0.0:
+                    p, q = 0.5 * (half / rad), 0.5 * (m12 / rad)
+                else:
+                    p, q = math.copysign(0.5, half), 0.0
                 if s.predicts:
-                    s.final_pq = (p, q)
+                    s.final_pq, s.final_lam = (p, q), lam
             else:
                 lam = self._lam_min(s, Ml)
             s.lam_at = (kd, lam)
@@ -371,8 +400,7 @@ class LmiRows(LmiLayout):
         vals: list[float] = []
         for s in self._states:
             if s.small:
-                ef = s.eig_f
-                vals += (ef[0], ef[1])
+                vals += s.eig2
             else:
                 vals += s.eig.tolist()
             if kdot is None:

@@ -73,6 +73,8 @@ class LmiState:
         self.n_rows = r + n_refine
         self.final_pq: tuple[float, float] | None = None
         """(p, q) of λ_min's eigenvector of M at the last refinement pass (``proj2``)."""
+        self.final_lam = 0.0
+        """λ_min(M) at the last refinement pass (the prediction's binding test)."""
         self.prev_pq: tuple[float, float] | None = None
         """The same one step earlier (the prediction extrapolates from both)."""
         self.slot_pq: list[tuple[float, float]] = []
@@ -88,7 +90,9 @@ class LmiState:
         self.dR: FloatArray = np.zeros((0, r, r))
         self.dRt: FloatArray = np.zeros((r, r))
         self.eig = np.zeros(r)
-        self.eig_f = flat_view(self.eig)
+        """Eigenvalues of R, ascending (r > 2; a 2×2 LMI's are ``eig2``)."""
+        self.eig2 = (0.0, 0.0)
+        """(λ_min, λ_max) of a 2×2 LMI's R at the current step."""
         self.V = np.zeros((r, r))
         self.W3 = np.zeros((r, r, r))
         self.W = self.W3.reshape(r * r, r)
@@ -271,7 +275,8 @@ class LmiLayout(RowBlock):
         self._any_small = any(s.small for s in self._states)
         self._floats = all(s.floats for s in self._states)
         """Every LMI is 2×2, time-invariant and offers ``evaluate2``: fill on floats."""
-        self._float_plan = [(s, s.c.evaluate2) for s in self._states] if self._floats else []
+        self._float_plan = ([(s, s.c.evaluate2, s.pack_eig.pack_into, s.eig_rows_at)
+                             for s in self._states] if self._floats else [])
         return mask
 
     def bind(self, A: FloatArray, lo: FloatArray, hi: FloatArray) -> None:
