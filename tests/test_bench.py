@@ -103,18 +103,28 @@ def test_bad_names_are_usage_errors(tmp_path: Path) -> None:
     assert out.returncode == 2 and "allowed:" in out.stderr
 
 
-@pytest.mark.parametrize("name", list(scenarios.SCENARIO_NAMES))
-def test_floor_solves_the_same_qp_as_the_library(name: str) -> None:
-    """floor:daqp and pcbf_rt:daqp give the same u at every step of a whole replay."""
+@pytest.mark.parametrize(("name", "variant"), [*((n, "") for n in scenarios.SCENARIO_NAMES),
+                                               ("lmi_double_integrator", ":nopredict")])
+def test_floor_solves_the_same_qp_as_the_library(name: str, variant: str) -> None:
+    """floor:daqp and pcbf_rt:daqp (each also without the LMI's predicted cut) give the same
+    u at every step of a whole replay, 1e-9 (measured ≤ 2.1e-13: the same QPs, rounding of
+    rows computed in a different order); the two LMI variants are different algorithms (their
+    u differ by more than 1e-9 somewhere)."""
     sc = scenarios.all_scenarios()[name]
     refs = sc.references()
     us = {}
-    for method in ("pcbf_rt:daqp", "floor:daqp"):
+    for method in (f"pcbf_rt:daqp{variant}", f"floor:daqp{variant}"):
         m = methods.make(method, sc)
         lat, u = np.zeros(sc.steps, dtype=np.int64), np.zeros(sc.steps)
         assert measure.replay(m, sc, refs, sc.steps, lat, u) == (0, 0)
         us[method] = u
-    assert np.max(np.abs(us["pcbf_rt:daqp"] - us["floor:daqp"])) <= 1e-9
+    lib, floor = us[f"pcbf_rt:daqp{variant}"], us[f"floor:daqp{variant}"]
+    assert np.max(np.abs(lib - floor)) <= 1e-9
+    if variant:
+        m = methods.make("pcbf_rt:daqp", sc)
+        lat, u = np.zeros(sc.steps, dtype=np.int64), np.zeros(sc.steps)
+        assert measure.replay(m, sc, refs, sc.steps, lat, u) == (0, 0)
+        assert np.max(np.abs(u - lib)) > 1e-9
 
 
 def test_breakdown_stamps_every_phase_without_changing_the_call() -> None:

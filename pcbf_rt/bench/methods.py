@@ -5,10 +5,11 @@ family                     what is timed per control step
 =========================  ===================================================================
 ``pcbf_rt:<backend>``      the library's compiled filter call ``flt(x, u_ref, t)`` (daqp,
                            osqp, proxsuite, piqp); ``pcbf_rt:daqp:norefine`` is the LMI cut QP
-                           without refinement rounds
+                           without refinement rounds, ``pcbf_rt:daqp:nopredict`` without the
+                           predicted cut (``predict=False``)
 ``floor:daqp``             the same QP hand-written for this one problem against
                            ``daqp.Model`` (:mod:`pcbf_rt.bench.hand_acc`, ``hand_lmi``);
-                           ``floor:daqp:norefine`` likewise without refinement
+                           ``floor:daqp:norefine``, ``floor:daqp:nopredict`` likewise
 ``qpsolvers:<solver>``     the same hand-written rows, ``qpsolvers.solve_qp`` set up from
                            scratch every call (osqp, proxqp, piqp, daqp, quadprog, clarabel);
                            ``qpsolvers:osqp:builtin`` runs in a process with
@@ -40,8 +41,9 @@ ACC_METHODS = (*(f"pcbf_rt:{b}" for b in _BACKENDS), "floor:daqp",
                *(f"qpsolvers:{s}" for s in _QPSOLVERS), "qpsolvers:osqp:builtin",
                "cvxpy:OSQP", "cvxpy:OSQP:builtin")
 """Every method of the adaptive-cruise scenarios, in report order."""
-LMI_METHODS = (*(f"pcbf_rt:{b}" for b in _BACKENDS), "pcbf_rt:daqp:norefine", "floor:daqp",
-               "floor:daqp:norefine", *(f"qpsolvers:{s}" for s in _QPSOLVERS),
+LMI_METHODS = (*(f"pcbf_rt:{b}" for b in _BACKENDS), "pcbf_rt:daqp:norefine",
+               "pcbf_rt:daqp:nopredict", "floor:daqp", "floor:daqp:norefine",
+               "floor:daqp:nopredict", *(f"qpsolvers:{s}" for s in _QPSOLVERS),
                "qpsolvers:osqp:builtin", "cvxpy:CLARABEL", "cvxpy:SCS", "sdp:clarabel",
                "sdp:cvxpy-clarabel", "sdp:cvxpy-scs")
 """Every method of the LMI scenario, in report order."""
@@ -111,7 +113,8 @@ def make(name: str, sc: BenchScenario) -> Method:
     family, solver, *variant = name.split(":")
     if family == "pcbf_rt":
         rounds = 0 if variant == ["norefine"] else None
-        return _library(name, SafetyFilter(sc.problem(), backend=solver, dt=sc.dt,
+        problem = sc.problem(predict=False) if variant == ["nopredict"] else sc.problem()
+        return _library(name, SafetyFilter(problem, backend=solver, dt=sc.dt,
                                            max_refine_rounds=rounds))
     if family == "sdp":
         from pcbf_rt.sdp import exact_filter
@@ -130,7 +133,8 @@ def make(name: str, sc: BenchScenario) -> Method:
 
     k0 = sc.problem().k0
     if family == "floor":
-        return _hand(name, hand_lmi.LmiFloor(sc.dt, k0, refine=variant != ["norefine"]))
+        return _hand(name, hand_lmi.LmiFloor(sc.dt, k0, refine=variant != ["norefine"],
+                                             predict=variant != ["nopredict"]))
     if family == "qpsolvers":
         return _hand(name, hand_lmi.LmiQpsolvers(solver, sc.dt, k0))
     return _hand(name, hand_lmi.LmiCvxpy(solver, sc.dt, k0))

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -26,7 +27,8 @@ class BenchScenario:
         example: ``"acc"`` (adaptive cruise, §4.1) or ``"lmi"`` (§4.2).
         dt: Control period [s].
         steps: Filter calls in one whole replay.
-        problem: Builds the library problem.
+        problem: Builds the library problem (keyword arguments: the LMI example's
+            ``make_problem`` settings, e.g. ``predict=False``).
         u_ref: Reference input u_ref(t).
         leader: Leader position d(t) written as a plain function (adaptive cruise only),
             for the hand-written methods; equal to the library signal's value.
@@ -36,7 +38,7 @@ class BenchScenario:
     example: str
     dt: float
     steps: int
-    problem: Callable[[], Problem]
+    problem: Callable[..., Problem]
     u_ref: Callable[[float], float]
     leader: Callable[[float], float] | None = None
 
@@ -66,8 +68,8 @@ def _acc(name: str, leader: Callable[[float], float]) -> BenchScenario:
 def _lmi() -> BenchScenario:
     from pcbf_rt.models import lmi
 
-    def problem() -> Problem:
-        return lmi.make_problem()
+    def problem(**kw: Any) -> Problem:
+        return lmi.make_problem(**kw)
 
     return BenchScenario("lmi_double_integrator", "lmi", 0.005, round(lmi.HORIZON / 0.005),
                          problem, lambda t: 0.5 + math.cos(6.0 * t))
