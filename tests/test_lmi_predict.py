@@ -249,3 +249,25 @@ def test_no_prediction_for_an_lmi_not_binding_at_the_last_answer() -> None:
         block._predict()
         assert (not np.array_equal(block._Z, before)) is predicted
         assert (s.pred_slot == 0) is predicted
+
+
+def test_a_new_cut_over_the_predicted_slot_ends_the_prediction_of_the_step() -> None:
+    """Every slot full and the predicted cut the slackest at the answer: the new refinement cut
+    (far from the prediction) replaces it through the usual slackest-slot rule, the step has
+    no predicted slot any more (a later near cut must not overwrite the refinement cut), and
+    ``slot_pq`` holds the new direction."""
+    theta = 0.4
+    block = _fixed_block(theta, n_refine=2)
+    xi_dir = theta - math.pi / 2  # ζ along ξ = (cos θ, sin θ): ζᵀMζ = 3, the slackest
+    _keep(block, [theta + 0.3, xi_dir + 0.2])
+    s = block._states[0]
+    s.prev_pq = s.final_pq = _pq(xi_dir)
+    block._predict()
+    assert s.pred_slot == 1 and s.slot_pq[1] == pytest.approx(_pq(xi_dir), abs=1e-15)
+    block._ctx.z[:] = (0.0, 2.0)  # M = I + 2D: λ_min = −1 along (−sin θ, cos θ)
+    assert block.refine(block._ctx)
+    assert s.pred_slot == -1 and s.filled == 2
+    assert s.slot_pq[1] == pytest.approx(_pq(theta), abs=1e-14)
+    c, sn = math.cos(theta), math.sin(theta)
+    assert np.allclose(block._Z[s.first_slot + 1, :4], (sn * sn, -sn * c, -sn * c, c * c),
+                       rtol=0, atol=1e-14)
