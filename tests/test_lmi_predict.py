@@ -271,3 +271,23 @@ def test_a_new_cut_over_the_predicted_slot_ends_the_prediction_of_the_step() -> 
     c, sn = math.cos(theta), math.sin(theta)
     assert np.allclose(block._Z[s.first_slot + 1, :4], (sn * sn, -sn * c, -sn * c, c * c),
                        rtol=0, atol=1e-14)
+
+
+def test_refines_written_out_proj2_is_proj2_bit_for_bit() -> None:
+    """refine computes λ_min and λ_min's eigen-projector of M = Ṙ(k̇) + γ_R R with proj2's
+    operations written out (saves calls on the hot path): on random data its λ (the report's
+    lambda_min_exact) and (p, q) (the prediction's input) equal proj2 of the same M exactly,
+    including M a multiple of I (rad = 0)."""
+    rng = np.random.default_rng(3)
+    cases = [rng.normal(size=(2, 2)) for _ in range(50)] + [np.zeros((2, 2))]
+    for D in cases:
+        D = D + D.T
+        block = LmiRows([Fixed(np.eye(2), D[None])], 1.0, n_refine=2, predict=True)
+        rows_after(block, 1, [])
+        s = block._states[0]
+        kd = float(rng.normal())
+        block._ctx.z[:] = (0.0, kd)
+        block.refine(block._ctx)
+        m = block._Mv.tolist()
+        lam, _, p, q = proj2(m[0], m[1], m[3])
+        assert s.lam_at[1] == lam and s.final_pq == (p, q) and s.final_lam == lam

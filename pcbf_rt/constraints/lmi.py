@@ -182,6 +182,8 @@ class LmiRows(LmiLayout):
             Ds += d12
             Ds += v[5::3]
             # eigenvalues and eigen-cut rows: _eigen_cuts2 (proj2) written out, same operations
+            # (the float and array paths' rows are compared bit for bit in test_lmi_floats;
+            # the calls cost ≈ 1 µs of the §4.2 call, measured in alternating processes)
             mean, half = 0.5 * (r11 + r22), 0.5 * (r11 - r22)
             rad = hypot(half, r12)
             if rad > 0.0:
@@ -301,7 +303,7 @@ class LmiRows(LmiLayout):
         for s in self._states:
             if s.used >= s.n_refine:
                 continue
-            if s.small:  # proj2 of M written out (same operations)
+            if s.small:  # proj2 of M written out, same operations (test_lmi_predict checks)
                 o = s.off
                 m11, m12, m22 = Ml[o], Ml[o + 1], Ml[o + 3]
                 half = 0.5 * (m11 - m22)

@@ -78,8 +78,9 @@ class LmiState:
         self.prev_pq: tuple[float, float] | None = None
         """The same one step earlier (the prediction extrapolates from both)."""
         self.slot_pq: list[tuple[float, float]] = []
-        """(p, q) of the cut held by each filled refinement slot (a predicting LMI's; the
-        prediction's nearest kept cut is found on these floats)."""
+        """(p, q) of the cut held by each filled refinement slot (a predicting LMI's): a copy
+        of the slots' rows of Z kept for the prediction's nearest-cut search, which reads it at
+        0.65 µs for ten slots against 1.6 µs reading the rows back (timeit)."""
         self.pred_slot = -1
         """The slot holding this step's predicted cut, −1 once a refinement cut took it."""
         self.pred_pq = (0.0, 0.0)
@@ -161,7 +162,7 @@ class LmiLayout(RowBlock):
             predict: Write each 2×2 LMI's cut along its null direction extrapolated from the
                 last two steps into the refinement slot nearest to it (docs/lmi.md §2; no
                 effect on larger LMIs or with n_refine = 0). It halves the re-solves of the
-                §4.2 replay (2.04 → 1.04 per step).
+                §4.2 replay (2.04 → 1.05 per step).
             name: Block name.
 
         Raises:
