@@ -1,14 +1,16 @@
 """pcbf_rt: a real-time safety filter with parametrized control barrier functions (PCBF-QP).
 
-The public API: describe a :class:`Problem`, compile it once into a :class:`SafetyFilter`,
-call the filter every control step, and replay closed loops with :func:`simulate`.
+The public API: write a problem as a symbolic :class:`Model` (or, for models that cannot be
+written as expressions, a callable :class:`Problem`), compile it once into a
+:class:`SafetyFilter`, call the filter every control step, and replay closed loops with
+:func:`simulate`.
 """
 
 from pcbf_rt.backends.base import QpStatus, SolverOptions
 from pcbf_rt.classk import Linear
 from pcbf_rt.constraints.barrier import BarrierPiece, SmoothPiece
-from pcbf_rt.constraints.base import RowBlock
 from pcbf_rt.constraints.inputs import InputPolytope
+from pcbf_rt.constraints.matrix_constraint import LmiConstraint, MatrixConstraint
 from pcbf_rt.constraints.param import ParamConstraint, ScalarParamConstraint
 from pcbf_rt.errors import (
     BackendError,
@@ -19,14 +21,16 @@ from pcbf_rt.errors import (
     PcbfError,
     ProblemError,
     SolverError,
+    UnsafeError,
 )
 from pcbf_rt.filter import SafetyFilter
 from pcbf_rt.params import Euclidean, ParameterSpace
 from pcbf_rt.problem import Problem
 from pcbf_rt.record import InfeasiblePolicy, StepRecord, StepStatus
 from pcbf_rt.stepper import Trajectory, simulate
+from pcbf_rt.symbolic import Model, Row
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "BackendError",
@@ -38,6 +42,9 @@ __all__ = [
     "InputError",
     "InputPolytope",
     "Linear",
+    "LmiConstraint",
+    "MatrixConstraint",
+    "Model",
     "ModelError",
     "ParamConstraint",
     "ParameterSpace",
@@ -45,7 +52,7 @@ __all__ = [
     "Problem",
     "ProblemError",
     "QpStatus",
-    "RowBlock",
+    "Row",
     "SafetyFilter",
     "ScalarParamConstraint",
     "SmoothPiece",
@@ -54,6 +61,7 @@ __all__ = [
     "StepRecord",
     "StepStatus",
     "Trajectory",
+    "UnsafeError",
     "__version__",
     "simulate",
 ]

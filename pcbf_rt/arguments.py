@@ -89,3 +89,28 @@ def check_vector(value: Any, size: int, argument: str, out: FloatArray,
     else:
         np.copyto(out, arr)
     return vals
+
+
+def check_measured(w: Any, layout: Any, out: FloatArray) -> None:
+    """Copy the measured inputs ``w`` into ``out`` after checking shape, finiteness, bounds.
+
+    Args:
+        w: Measured inputs, shape (n_w,), or None.
+        layout: The problem's :class:`~pcbf_rt.evaluation.ModelLayout` (names and bounds).
+        out: Destination, shape (n_w,).
+
+    Raises:
+        InputError: Naming ``w`` (and the measured input whose value is out of its declared
+            bounds); ``out`` is untouched then.
+    """
+    names = layout.measured_names
+    if not names:
+        raise InputError("w", f"the model {layout.name!r} has no measured inputs; omit w")
+    if w is None:
+        raise InputError("w", f"required: the measured inputs ({', '.join(names)})")
+    vals = check_vector(w, len(names), "w", np.empty(len(names)))
+    for name, v, (lo, hi) in zip(names, vals, layout.measured_bounds, strict=True):
+        if not lo <= v <= hi:
+            raise InputError("w", f"{name} = {v!r} is outside its declared bounds "
+                                  f"[{lo:g}, {hi:g}]")
+    out[:] = vals

@@ -12,24 +12,14 @@ index into the CSC data array, so explicit zeros are kept and the pattern never 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 
-from pcbf_rt.constraints._checks import first_bad_row
-from pcbf_rt.constraints.base import (
-    INF,
-    BoolArray,
-    FloatArray,
-    Layout,
-    RowBlock,
-    StepContext,
-    flat_view,
-)
-from pcbf_rt.errors import ModelError, PcbfError, ProblemError
+from pcbf_rt.constraints.base import INF, BoolArray, FloatArray, Layout, RowBlock
+from pcbf_rt.errors import ProblemError
 
 IntArray = np.ndarray
 
@@ -126,16 +116,12 @@ class QpData:
 
 
 class CompiledQP(QpData):
-    """The PCBF-QP laid out once; blocks write into views of its buffers.
+    """The PCBF-QP laid out once; blocks own contiguous ranges of rows in its buffers.
 
     Attributes:
         layout: Column layout of z.
         blocks: Row blocks in row order.
         spans: Row range of each block.
-        fill_blocks: The blocks :meth:`fill` calls (all but constant ones and those another
-            block fuses).
-        fused: Names of the blocks filled by a fusing block.
-        uses_dynamics: Whether some filled block reads f(x), g(x).
         soft_rows: Rows the infeasibility slack may relax, shape (n_rows,).
     """
 
@@ -156,10 +142,6 @@ class CompiledQP(QpData):
         P = np.zeros((nz, nz))
         P[:m, :m] = 2.0 * W
         P[m:, m:] = 2.0 * mu * V
-        self._neg2W = -2.0 * W
-        # diagonal W (the usual case): q's u-part is a scaled copy, written item by item
-        self._neg2w_diag = (np.diag(self._neg2W).tolist()
-                            if not np.any(self._neg2W - np.diag(np.diag(self._neg2W))) else None)
         masks = []
         for block in self.blocks:
             mask = np.asarray(block.pattern(layout), dtype=bool)
@@ -174,85 +156,18 @@ class CompiledQP(QpData):
         row = 0
         for block in self.blocks:
             stop = row + block.n_rows
-            self.soft_rows[row:stop] = block.soft
+            self.soft_rows[row:stop] = block.soft_rows()
             block.bind(self.A[row:stop], self.lo[row:stop], self.hi[row:stop])
             spans.append(BlockSpan(block.name, row, stop))
             row = stop
         self.spans = tuple(spans)
-        self._q_flat = flat_view(self.q)
-        self.fill_blocks = self._attach_fused()
-        self.uses_dynamics = any(b.uses_dynamics for b in self.fill_blocks)
-        self._unchecked = tuple((b.A, b.lo, b.hi) for b in self.fill_blocks
-                                if not b.writes_finite)
-        """Row views of the blocks that do not promise finite rows (checked every fill)."""
-
-    def _attach_fused(self) -> tuple[RowBlock, ...]:
-        """Hand each fusing block its fused blocks; return the blocks :meth:`fill` calls."""
-        by_name = {b.name: b for b in self.blocks}
-        fused: set[str] = set()
-        for block in self.blocks:
-            if not block.fuses:
-                continue
-            missing = [n for n in block.fuses if n not in by_name or n == block.name]
-            if missing or fused & set(block.fuses):
-                raise ProblemError(f"block {block.name!r} fuses {list(block.fuses)}: "
-                                   f"{missing or sorted(fused & set(block.fuses))} unknown "
-                                   f"or fused twice; blocks: {', '.join(by_name)}")
-            block.attach({n: by_name[n] for n in block.fuses})
-            fused |= set(block.fuses)
-        self.fused = frozenset(fused)
-        return tuple(b for b in self.blocks if b.name not in fused and not b.constant)
-
-    def reference_weights(self) -> tuple[list[float] | None, memoryview[float]]:
-        """(diag(−2W) as floats, or None if W is not diagonal; a flat view of q).
-
-        With a diagonal W the filter writes q[i] = −2W_ii·u_ref[i] itself (saving a call per
-        step); otherwise it calls :meth:`set_reference`.
-        """
-        return self._neg2w_diag, self._q_flat
-
-    def set_reference(self, u_ref: FloatArray) -> None:
-        """Write q = (−2W·u_ref, 0) in place (the filter writes the diagonal case itself).
-
-        Args:
-            u_ref: Reference input, shape (m,).
-        """
-        np.dot(self._neg2W, u_ref, out=self.q[: self.layout.n_u])
-
-    def fill(self, ctx: StepContext) -> None:
-        """Refresh every block's rows for the step in ``ctx``.
-
-        Raises:
-            ModelError: If a block raises (named by its piece or constraint where known, else
-                by the block) or writes a NaN; nothing has been solved at that point.
-        """
-        for block in self.fill_blocks:
-            try:
-                block.fill(ctx)
-            except PcbfError:
-                raise
-            except Exception as exc:  # a block's model code failed: name the block
-                raise ModelError(block.name, f"{type(exc).__name__}: {exc}") from exc
-        # per block that does not promise finite rows: one BLAS call for A, and the bounds'
-        # sums, which are −inf / +inf or finite unless some lower bound is NaN or +inf (some
-        # upper bound NaN or −inf), the cases _name_bad_rows names
-        for A, lo, hi in self._unchecked:
-            slo, shi = sum(lo.tolist()), sum(hi.tolist())
-            if (not math.isfinite(float(np.vdot(A, A))) or not (slo < INF) or not (shi > -INF)):
-                self._name_bad_rows()
-
-    def _name_bad_rows(self) -> None:
-        row = first_bad_row(self.A, self.lo, self.hi)
-        if row is not None:
-            owner = next(s.name for s in self.spans if s.start <= row < s.stop)
-            raise ModelError(owner, f"row {row} is not finite (coefficients "
-                                    f"{self.A[row].tolist()}, bounds [{self.lo[row]}, "
-                                    f"{self.hi[row]}])")
 
     def owner_of_row(self, row: int) -> str:
-        """Name the block that owns ``row``."""
-        owner = next((s.name for s in self.spans if s.start <= row < s.stop), "?")
-        return f"block {owner!r}"
+        """Name what owns ``row`` (the piece, constraint, LMI or block)."""
+        for span, block in zip(self.spans, self.blocks, strict=True):
+            if span.start <= row < span.stop:
+                return repr(block.owner(row - span.start))
+        return "?"
 
     def row_of(self, name: str) -> BlockSpan:
         """Return the span of the block called ``name``."""

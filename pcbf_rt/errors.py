@@ -51,5 +51,9 @@ class InfeasibleError(PcbfError):
     """The PCBF-QP was infeasible and the filter's policy is ``"raise"``."""
 
 
+class UnsafeError(InfeasibleError):
+    """A sample is outside the safe set and the filter's policy is ``"raise"``."""
+
+
 class ConfigError(PcbfError):
     """A scenario configuration is invalid."""

@@ -38,7 +38,8 @@ class Fallback:
     """
 
     def __init__(self, qp: CompiledQP, policy: InfeasiblePolicy, backend_name: str,
-                 options: SolverOptions | None) -> None:
+                 options: SolverOptions | None, barrier_rows: FloatArray,
+                 input_rows: FloatArray) -> None:
         """Prepare the fallback for ``qp`` (the relaxation is compiled on first use).
 
         Args:
@@ -46,6 +47,8 @@ class Fallback:
             policy: Fallback policy.
             backend_name: Backend solving the slack relaxation (validated here).
             options: Solver options for that backend.
+            barrier_rows: Indices of the barrier pieces' rows in ``qp``.
+            input_rows: Indices of the input polytope's rows in ``qp``.
         """
         make_backend(backend_name)  # fail at compile time on an unknown name
         self.qp = qp
@@ -58,9 +61,8 @@ class Fallback:
         self._slack_qp = SlackQP(qp)
         self._solver: Backend | None = None
         self._z = np.zeros(qp.n_z)
-        barrier = qp.row_of("barrier")
-        self._barrier_rows = np.arange(barrier.start, barrier.stop)
-        self._input_rows = np.arange(*_span(qp, "inputs"))
+        self._barrier_rows = np.asarray(barrier_rows, dtype=np.int64)
+        self._input_rows = np.asarray(input_rows, dtype=np.int64)
 
     def reset(self) -> None:
         """Forget any warm start of the fallback solver."""
@@ -139,7 +141,3 @@ class Fallback:
         tau = float(res.x[m])
         return self._z, max(0.0, -tau), int(res.nit), StepStatus.HOLD
 
-
-def _span(qp: CompiledQP, name: str) -> tuple[int, int]:
-    s = qp.row_of(name)
-    return s.start, s.stop

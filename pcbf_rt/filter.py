@@ -1,62 +1,51 @@
 """The embeddable safety filter: compile once, one call per control step (paper Problem 2).
 
-flt = SafetyFilter(problem, backend="daqp", dt=0.01)
-u = flt(x, u_ref, t)     # solves eq. (9), advances k by dt, returns the safe input
-flt.last                 # StepRecord of that call
+    flt = SafetyFilter(model, backend="daqp", dt=0.01)
+    u = flt(x, u_ref, t)     # solves eq. (9), advances k by dt, returns the safe input
+    flt.last                 # StepRecord of that call
+
+One call: check the arguments; one evaluation writes every row, value and LMI matrix
+(:mod:`pcbf_rt.evaluation`); the LMI block lays its eigen-cuts out; the warm-started solve
+with its refinement and sample-exact rounds (:mod:`pcbf_rt.stepsolve`); the guard on k⁺
+(:mod:`pcbf_rt.guard`); the record.
 """
 
 from __future__ import annotations
 
-import copy
 import math
-import time
 from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
-from pcbf_rt.arguments import check_time, check_vector
-from pcbf_rt.backends.base import Backend, QpStatus, SolverOptions, make_backend
-from pcbf_rt.compiler import CompiledQP
-from pcbf_rt.constraints.barrier import MinBarrier
-from pcbf_rt.constraints.base import FloatArray, Layout, RowBlock, StepContext, flat_view
-from pcbf_rt.constraints.inputs import InputRows
-from pcbf_rt.constraints.param import ParamRows
-from pcbf_rt.errors import ProblemError
-from pcbf_rt.fallback import Fallback
-from pcbf_rt.kstep import GUARD_TOL, KStep
-from pcbf_rt.problem import Problem
-from pcbf_rt.record import InfeasiblePolicy, RecordSpec, StepRecord, StepStatus
+from pcbf_rt.arguments import check_time, check_vector, check_measured
+from pcbf_rt.backends.base import Backend, SolverOptions, make_backend
+from pcbf_rt.constraints.base import FloatArray
+from pcbf_rt.errors import InputError, ProblemError, UnsafeError
+from pcbf_rt.filter_parts import FilterParts, compile_parts
+from pcbf_rt.record import InfeasiblePolicy, StepRecord, StepStatus
 
-__all__ = ["GUARD_TOL", "PHASES", "SafetyFilter"]
+__all__ = ["SafetyFilter"]
 
 _INF = math.inf
-_tuple_new = tuple.__new__
-_clock = time.perf_counter
 
 
-PHASES = ("checks", "dynamics", "rows", "solver", "guard", "record")
-"""The parts of one call timed by :meth:`SafetyFilter.record_phases`: input checks; f(x) and
-g(x) (only when a block reads them); row filling (every block's model evaluation — pieces, ρ,
-R(k) — and rows, the finiteness check, q); the solver (solves with their verification,
-refinement rounds, fallback); the blocks' reports, the retraction and the sample-exact guard;
-and the record."""
-
-
-class SafetyFilter(KStep):
+class SafetyFilter(FilterParts):
     """PCBF-QP safety filter with a compiled, warm-started QP.
 
     Attributes:
-        problem: The problem definition.
+        layout: Dimensions and names of the problem (:class:`~pcbf_rt.evaluation.ModelLayout`).
         dt: Control period in [s].
         qp: The compiled QP (buffers of the current step).
         backend: The warm-started solver backend.
+        safe_tol: Tolerance of the safe-set test of every sample [units of h, ρ, λ].
+        engine: Which engine runs the step and why.
         last: Record of the last successful call (None before the first).
     """
 
     def __init__(
         self,
-        problem: Problem,
+        problem: Any,
         backend: str | Backend = "daqp",
         dt: float = 0.01,
         *,
@@ -64,6 +53,8 @@ class SafetyFilter(KStep):
         infeasible: str | InfeasiblePolicy = InfeasiblePolicy.SLACK,
         solver_options: SolverOptions | None = None,
         guard: bool = True,
+        sample_exact: bool = True,
+        safe_tol: float = 1e-6,
         max_refine_rounds: int | None = None,
         fallback_backend: str = "daqp",
         deadline: float | None = None,
@@ -71,29 +62,33 @@ class SafetyFilter(KStep):
         """Compile ``problem`` and set the backend up once.
 
         Args:
-            problem: The PCBF-QP problem.
+            problem: A symbolic :class:`~pcbf_rt.symbolic.Model` or a callable
+                :class:`~pcbf_rt.problem.Problem`.
             backend: ``daqp`` (default), ``osqp``, ``proxsuite``, ``piqp``,
                 ``qpsolvers:<solver>``, or a not-yet-set-up :class:`Backend` instance.
-            dt: Control period in [s] (> 0); the step's k-update and sampled-data rows use it.
-            k0: Initial parameter, shape (n_k,); the problem's ``k0`` by default.
+            dt: Control period in [s] (> 0); every γ of a linear class-K function must satisfy
+                γ·dt ≤ 1 (the one-step conditions keep φ⁺ ≥ (1 − γ·dt)·φ ≥ 0).
+            k0: Initial parameter, shape (n_k,); the problem's by default.
             infeasible: Policy when the QP cannot be solved: ``"slack"`` (default),
-                ``"hold"`` or ``"raise"`` (see :mod:`pcbf_rt.fallback`).
+                ``"hold"`` or ``"raise"`` (see :mod:`pcbf_rt.fallback`); ``"raise"`` also
+                raises :class:`~pcbf_rt.errors.UnsafeError` on a sample outside the safe set.
             solver_options: Shared tolerance / iteration / time budget.
-            guard: Keep every parameter constraint ≥ 0 at every sample by backtracking the
-                k-step (design §5).
-            max_refine_rounds: Upper bound on re-solves requested by blocks' ``refine`` per
-                step; by default the sum of the blocks' ``refine_rounds``.
-            fallback_backend: Solver of the slack relaxation on failed steps. DAQP by default
-                whatever the main backend: a failure is not retried with the solver that just
-                failed, and on this degenerate QP (many slacks at their bound, a large linear
-                penalty) OSQP and ProxSuite were measured failing cold on 4 % and 3 % of the
-                steps of a replay and PIQP on some, DAQP on none.
+            guard: Keep every parameter constraint ≥ −τ at every sample by backtracking the
+                k-step (docs/design.md §5).
+            sample_exact: Check the one-step conditions after each solve and tighten the
+                default rows by the measured truncation (docs/design.md §5).
+            safe_tol: A sample is inside the safe set if h, every ρ_i and every λ_min R_l are
+                ≥ −safe_tol (> 0).
+            max_refine_rounds: Most re-solves per step (LMI refinement and sample-exact
+                rounds together); by default the LMI block's rounds plus 6.
+            fallback_backend: Solver of the slack relaxation on failed steps (DAQP: a failure
+                is not retried with the solver that just failed).
             deadline: Per-call solver time budget [s]; a call whose solves take longer is
                 reported (``StepRecord.deadline_missed``). Solvers that support a time
                 limit (DAQP, OSQP) also get it, unless ``solver_options`` sets one.
 
         Raises:
-            ProblemError: For invalid dt or policy.
+            ProblemError: For an invalid problem, dt, policy, or γ·dt > 1.
             BackendError: For an unknown backend name.
         """
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
@@ -104,106 +99,39 @@ class SafetyFilter(KStep):
             allowed = ", ".join(p.value for p in InfeasiblePolicy)
             raise ProblemError(f"infeasible policy {infeasible!r} unknown; allowed: "
                                f"{allowed}") from None
-        self.problem = problem
-        self.dt = float(dt)
-        space = problem.space
-        self.layout = Layout(problem.n_x, problem.n_u, space.dim, space.tangent_dim)
-        # Blocks are bound to this filter's buffers and pieces may keep per-step state, so the
-        # filter compiles its own copy (one deepcopy keeps cross-references between pieces,
-        # constraints and blocks): two filters of one Problem never share rows.
-        pieces, rho, extra = copy.deepcopy((problem.barrier, problem.rho, problem.blocks))
-        self.barrier = MinBarrier(pieces, problem.alpha_fn)
-        self.rho_rows = ParamRows(rho, problem.alpha_rho_fn)
-        blocks: list[RowBlock] = [InputRows(problem.inputs), self.barrier, self.rho_rows,
-                                  *extra]
-        self._refining = [b for b in blocks if type(b).refine is not RowBlock.refine]
-        self._has_refining = bool(self._refining)
-        self._reporting = [b for b in blocks if b.report_names]
-        self.report_names: tuple[str, ...] = tuple(n for b in self._reporting
-                                                   for n in b.report_names)
-        # one snapshot buffer per step: the record's arrays are views of its copy, and
-        # k, k_next, piece values, ρ values and reports live in it in place
-        n_pieces, n_rho = len(self.barrier.pieces), len(self.rho_rows.constraints)
-        self._spec = spec = RecordSpec.make(problem.n_u, space.tangent_dim, space.dim,
-                                            n_pieces, n_rho, len(self.report_names))
-        self._snap = snap = np.zeros(spec.size)
-        self._u_slice = spec.u
-        self._z_view = snap[:self.layout.n_z]
-        self._z_view_bytes = self._z_view.data.cast("B")
-        self._z_src: FloatArray | None = None  # the backend's buffer while shared (_share_z)
-        self._z_src_bytes = self._z_view_bytes
-        self._kdot_view = snap[spec.kdot]
-        self.barrier.use_buffers(snap[spec.pieces], snap[spec.imposed])
-        self.rho_rows.use_buffer(snap[spec.rho])
-        self._report_views: list[FloatArray] = []
-        off = spec.reports.start
-        for b in self._reporting:
-            self._report_views.append(snap[off:off + len(b.report_names)])
-            off += len(b.report_names)
-        self.qp = CompiledQP(self.layout, blocks, problem.W, problem.mu, problem.V)
-        self._q_diag, self._q_flat = self.qp.reference_weights()
-        self._q_w0 = self._q_diag[0] if self._q_diag is not None and problem.n_u == 1 else None
-        live = self.qp.fill_blocks
-        self._guarded = [b for b in live if type(b).guard_margin is not RowBlock.guard_margin]
-        self._check_guard = False
-        self.guard = guard
-        self.max_refine_rounds = (sum(b.refine_rounds for b in blocks)
-                                  if max_refine_rounds is None else max_refine_rounds)
+        if not (math.isfinite(safe_tol) and safe_tol > 0):
+            raise ProblemError(f"safe_tol must be finite and > 0, got {safe_tol!r}")
         if deadline is not None and not (math.isfinite(deadline) and deadline > 0):
             raise ProblemError(f"deadline must be finite and > 0 [s], got {deadline!r}")
-        self.deadline = math.inf if deadline is None else float(deadline)
+        self.dt = float(dt)
+        self.safe_tol = float(safe_tol)
+        self.deadline = _INF if deadline is None else float(deadline)
         if deadline is not None and (solver_options is None or not solver_options.time_limit):
             solver_options = replace(solver_options or SolverOptions(), time_limit=deadline)
         if isinstance(backend, Backend):
-            self.backend = backend
-            self.backend_name = backend.name
+            self.backend, self.backend_name = backend, backend.name
         else:
-            self.backend = make_backend(backend, solver_options)
-            self.backend_name = backend
-        self.backend.setup(self.qp)
-        self._bind_guard(self.backend.row_tol)
-        qp = self.qp  # the buffers as compiled: reset() restores them before a new setup
-        self._qp_initial = (qp.A.copy(), qp.lo.copy(), qp.hi.copy(), qp.q.copy())
-        self.fallback = Fallback(self.qp, self.policy, fallback_backend, solver_options)
-        self._ctx = ctx = StepContext(self.layout, self.dt)
-        self._share_z()
-        self._bind_k_step(space, snap[spec.k], snap[spec.k_next])
-        self._k[:] = problem.check_k(problem.k0 if k0 is None else k0, "k0")
-        ctx.k = self._k  # the step's k is read in place (never written by blocks)
-        self._uref = np.zeros(problem.n_u)
-        self._uref_flat = flat_view(self._uref)
-        self._x_flat = flat_view(ctx.x)
-        self._n_x, self._n_u = problem.n_x, problem.n_u
-        self._t_last = -math.inf
-        self._marks: list[int] | None = None
-        self.last: StepRecord | None = None
+            self.backend, self.backend_name = make_backend(backend, solver_options), backend
+        compile_parts(self, problem, solver_options, fallback_backend, max_refine_rounds,
+                      guard, sample_exact)
+        self.engine = "python: the reference engine"
+        self._k0 = self._check_k(self.layout.k0 if k0 is None else k0, "k0")
+        self.reset(self._k0)
 
     # ------------------------------------------------------------------ state
     @property
     def guard(self) -> bool:
-        """Whether the sample-exact guard backtracks the k-step (design §5)."""
-        return self._guard
+        """Whether the sample-exact guard backtracks the k-step (docs/design.md §5)."""
+        return self._guard.enabled
 
     @guard.setter
     def guard(self, on: bool) -> None:
-        self._guard = bool(on)
-        self._check_guard = self._guard and bool(self._guarded)
+        self._guard.enabled = bool(on)
 
     @property
-    def blocks(self) -> tuple[RowBlock, ...]:
-        """The compiled row blocks of this filter, in row order (the filter's own copies)."""
-        return self.qp.blocks
-
-    def block(self, name: str) -> RowBlock:
-        """The compiled row block called ``name`` (e.g. ``"lmi"``, ``"barrier"``, ``"rho"``).
-
-        Raises:
-            KeyError: Naming the allowed block names.
-        """
-        for b in self.qp.blocks:
-            if b.name == name:
-                return b
-        raise KeyError(f"no block {name!r}; blocks: {', '.join(b.name for b in self.qp.blocks)}")
+    def guard_tol(self) -> float:
+        """The guard's tolerance τ = 1e-12 + the backend's row accuracy."""
+        return self._guard.tau
 
     @property
     def k(self) -> FloatArray:
@@ -211,169 +139,86 @@ class SafetyFilter(KStep):
         return self._k.copy()
 
     def reset(self, k0: Any = None) -> None:
-        """Restart from parameter ``k0`` (the problem's default if None) as a fresh filter.
+        """Restart from parameter ``k0`` (the filter's initial one if None) as a fresh filter.
 
-        The QP buffers return to their compiled state and the solver is set up again
-        (``Backend.reset``), so a replay after ``reset()`` repeats a fresh filter's bit for bit
-        on the QP backends (daqp, osqp, proxsuite, piqp; the exact-SDP backend keeps its
-        conic model, updated in place).
-
-        Args:
-            k0: New parameter, shape (n_k,).
+        The QP buffers return to their compiled state, margins to zero and the solver is set
+        up again, so a replay after ``reset()`` repeats a fresh filter's bit for bit.
 
         Raises:
             InputError: If ``k0`` has the wrong shape or is not finite (state unchanged).
         """
-        k = self.problem.check_k(self.problem.k0 if k0 is None else k0, "k0")
+        k = self._k0 if k0 is None else self._check_k(k0, "k0")
+        self._reset_parts()
         self._k[:] = k
-        self._k_next[:] = k
-        self._t_last = -math.inf
-        self.last = None
-        for block in self.qp.blocks:
-            block.reset()
-        for buf, initial in zip((self.qp.A, self.qp.lo, self.qp.hi, self.qp.q),
-                                self._qp_initial, strict=True):
-            np.copyto(buf, initial)
-        self.backend.reset()
-        self._share_z()
-        self.fallback.reset()
+        self._t_last = -_INF
+        self.last: StepRecord | None = None
 
-    def _share_z(self) -> None:
-        """Let the blocks read the backend's solution buffer as ``ctx.z`` (no copy per solve).
-
-        Only the filter writes ``ctx.z`` otherwise (a fallback answer, before the reports), and
-        a backend overwrites its ``z`` at its next solve. A backend that replaces its buffer
-        breaks the identity, and the filter then copies as before.
-        """
-        z = self.backend.z
-        if isinstance(z, np.ndarray) and z.shape == (self.layout.n_z,) and z.dtype == np.float64:
-            self._ctx.z = z
-            if z.flags.c_contiguous:  # the record's copy of z as one byte copy
-                self._z_src, self._z_src_bytes = z, z.data.cast("B")
-
-    # --------------------------------------------------------------- checking
-    def record_phases(self, marks: list[int] | None) -> None:
-        """Append ``time.perf_counter_ns()`` stamps to ``marks`` during each call (or stop).
-
-        A call appends len(:data:`PHASES`) + 1 stamps: before the input checks, then after
-        each phase. For benchmarks (``pcbf_rt.bench.breakdown``); costs nothing when off.
-
-        Args:
-            marks: The list to append to, or None to stop recording.
-        """
-        self._marks = marks
+    def _check_k(self, k: Any, argument: str) -> FloatArray:
+        n = self.layout.n_k
+        arr = np.array(k, dtype=np.float64).reshape(-1) if np.ndim(k) <= 1 else None
+        if arr is None or arr.shape != (n,):
+            raise InputError(argument, f"must have shape ({n},), got {np.shape(k)}")
+        if not np.isfinite(arr).all():
+            raise InputError(argument, f"must be finite, got {arr.tolist()}")
+        return arr
 
     # ------------------------------------------------------------------- step
-    def __call__(self, x: Any, u_ref: Any, t: float) -> FloatArray:
-        """Filter ``u_ref`` at state ``x`` and time ``t``; advance k by one step.
+    def __call__(self, x: Any, u_ref: Any, t: float, w: Any = None) -> FloatArray:
+        """Filter ``u_ref`` at state ``x``, time ``t`` and measured inputs ``w``; advance k.
 
         Args:
             x: State, shape (n,).
             u_ref: Reference input, shape (m,) (a scalar when m = 1).
             t: Time in [s]; must not decrease between calls.
+            w: Measured inputs, shape (n_w,) (omit when the model has none).
 
         Returns:
             The safe input u, shape (m,) (also ``self.last.u``).
 
         Raises:
-            InputError: Bad x, u_ref or t; the filter state (k, warm start) is unchanged.
-            ModelError: A user function failed, naming the constraint; state unchanged.
+            InputError: Bad x, u_ref, t or w; the filter state (k, warm start) is unchanged.
+            ModelError: The model's numbers are not finite, naming the declaration.
             InfeasibleError: The QP failed and the policy is ``"raise"``; state unchanged.
+            UnsafeError: The sample is outside the safe set and the policy is ``"raise"``.
         """
-        marks = self._marks
-        if marks is not None:
-            marks.append(time.perf_counter_ns())
-        ctx = self._ctx
-        qp = self.qp
-        # a float t in order needs no call
         if type(t) is float and self._t_last <= t < _INF:
             tf = t
         else:
             tf = check_time(t, self._t_last)
-        xs = check_vector(x, self._n_x, "x", ctx.x, self._x_flat)
-        us = check_vector(u_ref, self._n_u, "u_ref", self._uref, self._uref_flat)
-        ctx.xs = xs
-        ctx.ks = self._k.tolist()
-        ctx.t = tf
-        if marks is not None:
-            marks.append(time.perf_counter_ns())
-        if qp.uses_dynamics:
-            problem = self.problem
-            ctx.fx[:] = problem.drift(ctx.x)
-            ctx.gx[:] = problem.input_matrix(ctx.x)
-        if marks is not None:
-            marks.append(time.perf_counter_ns())
-        qp.fill(ctx)
-        if self._q_w0 is not None:  # one input: q[0] = −2W·u_ref
-            self._q_flat[0] = self._q_w0 * us[0]
-        elif self._q_diag is not None:  # q = −2W·u_ref for diagonal W, item by item
-            qf = self._q_flat
-            for i, (w, u) in enumerate(zip(self._q_diag, us, strict=True)):
-                qf[i] = w * u
-        else:
-            qp.set_reference(self._uref)
-        if marks is not None:
-            marks.append(time.perf_counter_ns())
-
-        backend = self.backend
-        t0 = _clock()
-        refining = self._has_refining
-        qp_status = backend.solve(not refining)
-        iterations = backend.iterations
-        solves = 1
-        if qp_status is QpStatus.SOLVED and refining:
-            if ctx.z is not backend.z:  # blocks read the answer from ctx.z (see _share_z)
-                np.copyto(ctx.z, backend.z)
-            for _ in range(self.max_refine_rounds):
-                changed = False
-                for block in self._refining:
-                    changed = block.refine(ctx) or changed
-                if not changed:
-                    break
-                qp_status = backend.solve(verify=False)
-                iterations += backend.iterations
-                solves += 1
-                if qp_status is not QpStatus.SOLVED:
-                    break
-                if ctx.z is not backend.z:
-                    np.copyto(ctx.z, backend.z)
-            if qp_status is QpStatus.SOLVED:  # the answer kept, against every row
-                qp_status = backend.verify()
-        error = backend.error
-        slack = 0.0
-        missed = qp_status is QpStatus.MAX_ITER or qp_status is QpStatus.TIME_LIMIT
-        if qp_status is QpStatus.SOLVED:
-            z = backend.z
-            status = StepStatus.OPTIMAL
-        else:
-            z, slack, extra, status = self.fallback.solve(tf, qp_status, error)
-            iterations += extra
-            solves += 1
-        solve_time = _clock() - t0
-        missed = missed or solve_time > self.deadline
-        if marks is not None:
-            marks.append(time.perf_counter_ns())
-
-        if self._reporting:
-            if ctx.z is not z:  # shared with the backend (_share_z): already the answer
-                np.copyto(ctx.z, z)
-            for block, view in zip(self._reporting, self._report_views, strict=True):
-                block.report(view)
-        if z is self._z_src:
-            self._z_view_bytes[:] = self._z_src_bytes
-        else:
-            self._z_view[:] = z
-        scale = self._advance_k(self._kdot_view, tf)
-        if marks is not None:
-            marks.append(time.perf_counter_ns())
+        check_vector(x, self._n_x, "x", self._x, self._x_flat)
+        check_vector(u_ref, self._n_u, "u_ref", self._uref, self._uref_flat)
+        if self._n_w or w is not None:
+            check_measured(w, self.layout, self._w)
+        self._t[0] = tf
+        self._eval_rows()
+        margin, checksum = self._stats.tolist()
+        if checksum - checksum != 0.0:  # not finite: name the declaration, or go on
+            self._name_bad()
+        if self._big_lmis:
+            margin = min(margin, self._big_lam_min())
+        safe = margin >= -self.safe_tol
+        if not safe and self.policy is InfeasiblePolicy.RAISE:
+            raise UnsafeError(self._unsafe_text(tf, margin))
+        if self._lmi is not None:
+            self._lmi.fill()
+        solver = self._solver
+        solver.solve(tf)
+        if not solver.fresh:
+            self._eval_next()
+        scale, k_ok = self._guard.step()
+        if self._se is not None:
+            self._se.carry()
+        if self._lmi is not None:
+            self._lmi.report(self._reports, self._kdot)
+        status = solver.status if safe and k_ok else StepStatus.UNSAFE
+        error = solver.error if k_ok else self._guard_text(solver.error)
+        missed = solver.missed or solver.solve_time > self.deadline
         data = self._snap.copy()
-        # StepRecord's fields in order, without the NamedTuple's Python-level __new__
-        record = _tuple_new(StepRecord, (tf, data, self._spec, status, qp_status,
-                                         self.barrier.h, slack, iterations, solves,
-                                         solve_time, scale, error, missed))
+        record = StepRecord(tf, data, self._spec, status, solver.qp_status,
+                            min(self._pieces.tolist()), solver.slack, solver.iterations,
+                            solver.solves, solver.solve_time, scale, error, missed, safe,
+                            self._se.rounds if self._se is not None else 0)
         self._k_bytes[:] = self._k_next_bytes
         self._t_last = tf
         self.last = record
-        if marks is not None:
-            marks.append(time.perf_counter_ns())
-        return data[self._u_slice]  # record.u
+        return data[self._u_slice]

@@ -13,11 +13,15 @@ class StepStatus(enum.Enum):
     """What the filter did on a step (never a silent u_ref)."""
 
     OPTIMAL = "optimal"
-    """The PCBF-QP (Problem 2, eq. 9) was solved."""
+    """The PCBF-QP (Problem 2, eq. 9) was solved and the sample is inside the safe set."""
     RELAXED = "relaxed"
     """The PCBF-QP failed (infeasible or solver failure); the exact-penalty slack QP was used."""
     HOLD = "hold"
     """The PCBF-QP failed; k̇ = 0 and the input maximising the barrier rate over U was used."""
+    UNSAFE = "unsafe"
+    """The sample (x(t), k(t)) is outside the safe set (h, some ρ_i or λ_min R_l below
+    −safe_tol), or no parameter step keeps k⁺ inside it: the guarantee is lost here. The
+    record's ``qp_status`` says how the QP went."""
 
 
 class InfeasiblePolicy(enum.Enum):
@@ -28,58 +32,53 @@ class InfeasiblePolicy(enum.Enum):
     HOLD = "hold"
     """Hold the parameter (k̇ = 0) and apply the input maximising the barrier rate over U."""
     RAISE = "raise"
-    """Raise :class:`~pcbf_rt.errors.InfeasibleError`; the filter state is unchanged."""
+    """Raise :class:`~pcbf_rt.errors.InfeasibleError` (also on a sample outside the safe set,
+    :class:`~pcbf_rt.errors.UnsafeError`); the filter state is unchanged."""
 
 
 class RecordSpec(NamedTuple):
     """Where each array of a :class:`StepRecord` sits in its one snapshot buffer.
 
-    One filter keeps one spec; the record's arrays are views of a single copy made per step
-    (one allocation instead of eight).
+    The snapshot starts with the evaluator's input vector (x, k, t, w, dt, u_ref, margins,
+    z = (u, k̇)), then the piece values, imposed flags and ρ values, k⁺ and the reports.
 
     Attributes:
-        u: Slice of the safe input, length m.
-        kdot: Slice of k̇ (after the guard's scaling), length n_kd.
-        k: Slice of the parameter used, length n_k.
-        k_next: Slice of the parameter after the step, length n_k.
-        pieces: Slice of the piece values, length n_pieces.
-        imposed: Slice of the imposed flags (1.0 / 0.0), length n_pieces.
-        rho: Slice of the scalar parameter constraints, length n_rho.
-        reports: Slice of the blocks' reports, length n_reports.
+        x: State, length n.
+        k: Parameter used, length n_k.
+        w: Measured inputs, length n_w.
+        u_ref: Reference input, length m.
+        margins: Sample-exact margins of the smooth rows (docs/design.md §5), length n_s.
+        u: Safe input, length m.
+        kdot: k̇ after the guard's scaling, length n_kd.
+        pieces: Piece values h_j, length n_pieces.
+        imposed: Imposed flags (1.0 / 0.0), length n_pieces.
+        rho: ρ_i values, length n_rho.
+        k_next: Parameter after the step, length n_k.
+        reports: Row blocks' reports, length n_reports.
         size: Length of the whole buffer.
     """
 
+    x: slice
+    k: slice
+    w: slice
+    u_ref: slice
+    margins: slice
     u: slice
     kdot: slice
-    k: slice
-    k_next: slice
     pieces: slice
     imposed: slice
     rho: slice
+    k_next: slice
     reports: slice
     size: int
 
-    @classmethod
-    def make(cls, n_u: int, n_kd: int, n_k: int, n_pieces: int, n_rho: int,
-             n_reports: int) -> RecordSpec:
-        """Lay the arrays out in this order: u, k̇, k, k_next, pieces, imposed, ρ, reports."""
-        sizes = (n_u, n_kd, n_k, n_k, n_pieces, n_pieces, n_rho, n_reports)
-        ends = [sum(sizes[:i + 1]) for i in range(len(sizes))]
-        u, kdot, k, k_next, pieces, imposed, rho, reports = (
-            slice(end - n, end) for n, end in zip(sizes, ends, strict=True))
-        return cls(u, kdot, k, k_next, pieces, imposed, rho, reports, ends[-1])
-
 
 class StepRecord(NamedTuple):
-    """Everything about one filter call.
-
-    Immutable; a NamedTuple because one is built on every call and it constructs 4× faster
-    than a frozen dataclass (0.6 µs against 2.7 µs measured). Its arrays are views
-    of one snapshot (``data``, copied once per call), laid out by ``spec``.
+    """Everything about one filter call (immutable; its arrays are views of ``data``).
 
     Attributes:
         t: Time of the step in [s].
-        data: The step's snapshot, shape (spec.size,); read the named properties instead.
+        data: The step's snapshot, laid out by ``spec``; read the named properties instead.
         spec: Layout of ``data`` (shared by every record of one filter).
         status: What the filter did.
         qp_status: Outcome of the main QP solve.
@@ -87,12 +86,14 @@ class StepRecord(NamedTuple):
         slack: Total slack of the relaxation, or for HOLD how far the best input falls short
             of the barrier condition (0 when OPTIMAL).
         iterations: Solver iterations summed over the step's solves.
-        solves: Number of QP solves (1 + refinement rounds + relaxation).
+        solves: Number of QP solves (1 + refinement and sample-exact rounds + relaxation).
         solve_time: Wall time inside the solver backend(s) in [s].
-        guard_scale: Fraction of the k-step kept by the sample-exact guard (1 = untouched).
-        error: Solver error text of a failed main solve ('' otherwise).
+        guard_scale: Fraction of the k-step kept by the guard (1 = untouched).
+        error: Why a solve failed or the guard could not keep k⁺ safe ('' otherwise).
         deadline_missed: The main solve hit its iteration or time budget, or the solver time
             exceeded the filter's ``deadline``.
+        safe: Whether the sample (x(t), k(t)) is inside the safe set to ``safe_tol``.
+        rounds: Sample-exact tightening re-solves of this step.
     """
 
     t: float
@@ -108,6 +109,23 @@ class StepRecord(NamedTuple):
     guard_scale: float
     error: str
     deadline_missed: bool
+    safe: bool
+    rounds: int
+
+    @property
+    def x(self) -> FloatArray:
+        """State of the step, shape (n,)."""
+        return self.data[self.spec.x]
+
+    @property
+    def w(self) -> FloatArray:
+        """Measured inputs of the step, shape (n_w,)."""
+        return self.data[self.spec.w]
+
+    @property
+    def u_ref(self) -> FloatArray:
+        """Reference input, shape (m,)."""
+        return self.data[self.spec.u_ref]
 
     @property
     def u(self) -> FloatArray:
@@ -143,6 +161,11 @@ class StepRecord(NamedTuple):
     def rho(self) -> FloatArray:
         """Each scalar parameter constraint ρ_i(k, t), shape (n_rho,)."""
         return self.data[self.spec.rho]
+
+    @property
+    def margins(self) -> FloatArray:
+        """Sample-exact margins of the smooth rows used this step, shape (n_rows,)."""
+        return self.data[self.spec.margins]
 
     @property
     def reports(self) -> FloatArray:

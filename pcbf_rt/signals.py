@@ -35,6 +35,11 @@ class Signal(ABC):
     def rate(self, t: float) -> float:
         """Time derivative at t [1/s] (right derivative at kinks)."""
 
+    @abstractmethod
+    def expr(self, t: Any) -> Any:
+        """The signal as a CasADi expression of the time symbol ``t`` (same arithmetic as
+        :meth:`value`), for symbolic models and generated code."""
+
     def __call__(self, t: float) -> float:
         """Alias for :meth:`value`."""
         return self.value(t)
@@ -60,6 +65,10 @@ class Constant(Signal):
         """Return 0."""
         return 0.0
 
+    def expr(self, t: Any) -> Any:
+        """The constant."""
+        return 0.0 * t + self.level
+
     def min_rate(self, t_end: float) -> float:
         """Return 0."""
         return 0.0
@@ -80,6 +89,10 @@ class Linear(Signal):
     def rate(self, t: float) -> float:
         """Return speed."""
         return self.speed
+
+    def expr(self, t: Any) -> Any:
+        """start + speed·t."""
+        return self.start + self.speed * t
 
     def min_rate(self, t_end: float) -> float:
         """Return speed."""
@@ -115,6 +128,17 @@ class PiecewiseLinear(Signal):
         w = (t - ts[i]) / (ts[i + 1] - ts[i])
         return vs[i] + w * (vs[i + 1] - vs[i])
 
+    def expr(self, t: Any) -> Any:
+        """The interpolation as nested ``if_else`` on the segments (value's arithmetic)."""
+        import casadi as ca
+
+        ts, vs = self.times, self.values
+        out = 0.0 * t + vs[0]
+        for i in range(len(ts) - 1):
+            w = (t - ts[i]) / (ts[i + 1] - ts[i])
+            out = ca.if_else(t >= ts[i], vs[i] + w * (vs[i + 1] - vs[i]), out)
+        return ca.if_else(t >= ts[-1], vs[-1], out)
+
     def rate(self, t: float) -> float:
         """Slope of the segment containing t (right derivative)."""
         ts, vs = self.times, self.values
@@ -143,6 +167,12 @@ class SinusoidRamp(Signal):
     def value(self, t: float) -> float:
         """Return the ramp plus sinusoid."""
         return self.d0 + self.speed * t + self.amplitude * math.sin(self.omega * t)
+
+    def expr(self, t: Any) -> Any:
+        """d0 + speed·t + amplitude·sin(omega·t)."""
+        import casadi as ca
+
+        return self.d0 + self.speed * t + self.amplitude * ca.sin(self.omega * t)
 
     def rate(self, t: float) -> float:
         """Return speed + amplitude·omega·cos(omega·t)."""
@@ -179,6 +209,15 @@ class SinusoidSum(Signal):
         return self.offset + sum(a * math.cos(w * t + self._phase(i)) for i, (a, w) in
                                  enumerate(zip(self.amplitudes, self.omegas, strict=True)))
 
+    def expr(self, t: Any) -> Any:
+        """offset + Σ aᵢ cos(ωᵢ t + φᵢ)."""
+        import casadi as ca
+
+        out = 0.0 * t + self.offset
+        for i, (a, w) in enumerate(zip(self.amplitudes, self.omegas, strict=True)):
+            out = out + a * ca.cos(w * t + self._phase(i))
+        return out
+
     def rate(self, t: float) -> float:
         """Return the derivative of the sum."""
         return -sum(a * w * math.sin(w * t + self._phase(i)) for i, (a, w) in
@@ -208,6 +247,15 @@ class PiecewiseConstant(Signal):
         """Return 0 (a reference input needs no derivative)."""
         return 0.0
 
+    def expr(self, t: Any) -> Any:
+        """Nested ``if_else`` on the intervals."""
+        import casadi as ca
+
+        out = 0.0 * t + self.values[0]
+        for ti, vi in zip(self.times[1:], self.values[1:], strict=True):
+            out = ca.if_else(t >= ti, vi, out)
+        return out
+
 
 @dataclass(frozen=True)
 class Minimum(Signal):
@@ -220,6 +268,12 @@ class Minimum(Signal):
     def value(self, t: float) -> float:
         """Return the smaller value."""
         return min(self.a.value(t), self.b.value(t))
+
+    def expr(self, t: Any) -> Any:
+        """fmin of the two expressions."""
+        import casadi as ca
+
+        return ca.fmin(self.a.expr(t), self.b.expr(t))
 
     def rate(self, t: float) -> float:
         """Rate of the smaller signal (right derivative at the switch)."""

@@ -87,18 +87,28 @@ class Backend(ABC):
         self.error = ""
         self.z: FloatArray = np.zeros(0)
         self.qp: QpData | None = None
+        self._out: FloatArray | None = None
 
-    def setup(self, qp: QpData) -> None:
+    def setup(self, qp: QpData, out: FloatArray | None = None) -> None:
         """Set the solver up once for ``qp``'s dimensions and pattern.
 
         Args:
             qp: The compiled QP whose buffers later solves read.
+            out: Where solves write the solution, shape (n_z,) (C-contiguous float64; the
+                filter passes its record buffer's z); a new array by default.
 
         Raises:
             SolverError: If the solver rejects the problem at setup.
         """
+        if out is not None:
+            if out.shape != (qp.n_z,) or out.dtype != np.float64 or not out.flags.c_contiguous:
+                raise SolverError(f"{self.name}: the solution buffer must be {qp.n_z} "
+                                  f"contiguous float64")
+            self._out = out
+        elif self.qp is not qp:  # a new QP: a new buffer (reset() keeps the given one)
+            self._out = None
         self.qp = qp
-        self.z = np.zeros(qp.n_z)
+        self.z = self._out if self._out is not None else np.zeros(qp.n_z)
         self._Az = np.zeros(qp.n_rows)
         self._gap = np.zeros(qp.n_rows)
         self._over = np.zeros(qp.n_rows)

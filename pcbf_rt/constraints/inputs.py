@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pcbf_rt.constraints.base import BoolArray, FloatArray, Layout, RowBlock, StepContext
+from pcbf_rt.constraints.base import BoolArray, FloatArray, Layout, RowBlock
 from pcbf_rt.errors import ProblemError
 
 
@@ -97,8 +97,6 @@ class InputRows(RowBlock):
 
     def __init__(self, polytope: InputPolytope) -> None:
         self.name = "inputs"
-        self.uses_dynamics = False
-        self.constant = True
         self.polytope = polytope
         self.n_rows = polytope.A.shape[0]
 
@@ -115,6 +113,3 @@ class InputRows(RowBlock):
         A[:, :m] = self.polytope.A
         lo[:] = self.polytope.lo
         hi[:] = self.polytope.hi
-
-    def fill(self, ctx: StepContext) -> None:
-        """Nothing to refresh: the polytope is constant."""

@@ -14,25 +14,17 @@ The cuts are necessary conditions of the LMI, so they relax it (an outer approxi
 λ_min(M) < −tol, the cut of its eigenvector ζ (ζᵀṘ(k̇)ζ ≥ −γ_R ζᵀRζ) is added (for an LMI
 larger than 2×2, one per eigenvalue below −tol) and the QP is re-solved warm. Each LMI owns
 r + n_refine rows from compile time, so the sparsity never changes: a new cut takes a free
-refinement slot, else the kept cut slackest at the answer;
-kept cuts stay and are re-evaluated at every later step's k (warm cuts, :meth:`LmiRows.fill`);
-slots never used keep lower bound −∞. By default (``predict=True``) a 2×2 LMI's
-null direction extrapolated from the last two answers replaces its nearest kept cut at each
-step (:meth:`LmiRows._predict`), which removes most re-solves (docs/lmi.md §2).
+refinement slot, else the kept cut slackest at the answer; kept cuts stay and are re-evaluated
+at every later step's k (warm cuts, :meth:`LmiRows.fill`); slots never used keep lower bound
+−∞. By default (``predict=True``) a 2×2 LMI's null direction extrapolated from the last two
+answers replaces its nearest kept cut at each step (:meth:`LmiRows._predict`), which removes
+most re-solves (docs/lmi.md §2).
 
-**Sampled-data guard.** The cuts are a continuous-time condition (d/dt λ_min = ξᵀṘξ ≥ −γλ_min
-at a simple eigenvalue), but k moves by an Euler step. :meth:`LmiRows.guard_margin` returns
-min_i λ_min(R_i(k, t)) so the filter's sample-exact guard backtracks any k-step that would leave
-the cone. Backtracking is a last resort: it also shrinks the barrier's k-terms, so the defaults
-(10 refinement rows per 2×2 LMI, r(r+1)/2 + r for a larger one, tol 1e-6) are chosen so
-that it never fired in any measured replay.
-``docs/lmi.md`` records the measurements behind the defaults.
-
-Hot path: every buffer is preallocated at compile time (:mod:`pcbf_rt.constraints.lmi_layout`)
-and all rows of the block come from two matrix products with its direction matrix; 2×2
-eigen-projectors are computed in closed form on floats
-(:func:`pcbf_rt.constraints.lmi_small.proj2`), larger eigen-decompositions with
-``numpy.linalg.eigh``; 2×2 time-invariant LMIs offering ``evaluate2`` are filled on floats.
+The block reads R, ∂R/∂k and the right-hand sides −γ_R vec R − vec ∂R/∂t from its ``data``
+buffer, which the problem's evaluator fills (:mod:`pcbf_rt.evaluation`); it never calls model
+code. 2×2 eigen-decompositions are computed in closed form on floats
+(:mod:`pcbf_rt.constraints.lmi_small`), larger ones with ``numpy.linalg.eigh``. The
+sample-exact guard reads λ_min R(k⁺) from the evaluator too (:mod:`pcbf_rt.guard`).
 """
 
 from __future__ import annotations
@@ -41,38 +33,32 @@ import math
 
 import numpy as np
 
-from pcbf_rt.constraints.base import INF, FloatArray, StepContext
+from pcbf_rt.constraints.base import FloatArray
 from pcbf_rt.constraints.lmi_layout import (
     DEFAULT_N_REFINE,
     DEFAULT_TOL,
     LmiLayout,
+    LmiSpec,
     LmiState,
     default_n_refine,
 )
-from pcbf_rt.constraints.lmi_small import lam_min2, proj2
-from pcbf_rt.constraints.matrix_constraint import LmiConstraint, MatrixConstraint, sym_eig
-from pcbf_rt.errors import ModelError
+from pcbf_rt.constraints.lmi_small import lam_min2, proj2, sym_eig
 
 MERGE_COS = math.cos(1e-3)
 """Cosine of the closest angle (in e = (cos 2θ, sin 2θ)) that a predicting 2×2 LMI lets its
 predicted cut come to another of its cuts: a refinement cut closer to the step's predicted
 cut overwrites it (:meth:`LmiRows._predict_slot`), and a prediction with two kept cuts
-closer is not written (:meth:`LmiRows._predict`). DAQP cycled (exit −2) on pairs 5e-5 rad
-apart (seed-71 campaign, 46 of 5,000 runs); with the rule, none of the 5,000 (docs/lmi.md §2)."""
+closer is not written (:meth:`LmiRows._predict`): DAQP cycled on such nearly parallel pairs
+(docs/lmi.md §2)."""
 
 PREDICT_SLACK = 1e3
 """A 2×2 LMI gets a predicted cut only if λ_min(Ṙ + γ_R R) at the last answer was ≤
-PREDICT_SLACK·tol, i.e. its condition was (nearly) binding. Measured on the §4.2 replay (500
-steps): λ_min there is either within ±1e-6 of 0 or above 0.1 (R1: 438 steps, R2: 227, R3:
-361), and a step after one above 1e-3 needed a refinement cut 4 times in 1,026, so the
-prediction would have been wasted on two LMIs in three."""
+PREDICT_SLACK·tol, i.e. its condition was (nearly) binding (docs/lmi.md §2)."""
 
 _NO_LAM: tuple[list[float] | None, float] = (None, 0.0)
 """``LmiState.lam_at`` before refine has evaluated M this step."""
 
-__all__ = ["DEFAULT_N_REFINE", "DEFAULT_TOL", "LmiConstraint", "LmiRows", "MatrixConstraint",
-           "default_n_refine",
-           "sym_eig"]
+__all__ = ["DEFAULT_N_REFINE", "DEFAULT_TOL", "LmiRows", "LmiSpec", "default_n_refine"]
 
 
 class LmiRows(LmiLayout):
@@ -82,8 +68,8 @@ class LmiRows(LmiLayout):
     """
 
     # -------------------------------------------------------------------- step
-    def fill(self, ctx: StepContext) -> None:
-        """Evaluate each R, diagonalise it, write its r eigen-cuts and re-evaluate kept cuts.
+    def fill(self) -> None:
+        """Diagonalise each R (from ``data``), write its r eigen-cuts and re-evaluate kept cuts.
 
         Every row is a cut vec(ζζᵀ)·(Σ_l ∂vec R/∂k_l k̇_l) ≥ vec(ζζᵀ)·rhs of some direction ζ
         (eq. 25 along ζ), so all rows of all LMIs come from two matrix products with the
@@ -94,11 +80,24 @@ class LmiRows(LmiLayout):
         bound this one's, which saves most re-solves. A slot once used never returns to −∞
         (DAQP 0.11 returns NaN when a bound of a row in its working set becomes infinite).
         """
-        self._ctx = ctx
-        if self._floats:
-            self._fill_floats(ctx.ks, ctx.t)
-        else:
-            self._fill_arrays(ctx.k, ctx.t)
+        Rl = self._Rv.tolist() if self._any_small else []
+        Zb = self._Z_bytes
+        for s in self._states:
+            if s.small:
+                o = s.off
+                lo, hi, p, q = proj2(Rl[o], Rl[o + 1], Rl[o + 3])
+                s.eig[0], s.eig[1] = lo, hi
+                s.pack_eig.pack_into(Zb, s.eig_rows_at, 0.5 - p, -q, -q, 0.5 + p,
+                                     0.5 + p, q, q, 0.5 - p)
+            else:
+                sym_eig(s.R, s.eig, s.V)
+                V = s.V
+                np.multiply(V[:, None, :], V[None, :, :], out=s.W3)  # W[:, j] = vec(ξ_jξ_jᵀ)
+                self._Z[s.row0:s.row0 + s.r, s.off:s.off + s.rr] = s.W.T
+            s.used = 0
+            s.lam_at = _NO_LAM
+        if self._any_small:
+            self._rhs_l = self._rhs.tolist()
         if self._pred_states:
             self._predict()
         np.matmul(self._Z, self._DR, out=self._Ak)
@@ -157,102 +156,6 @@ class LmiRows(LmiLayout):
             i = (s.first_slot + slot) * C + s.off
             Zf[i], Zf[i + 1], Zf[i + 2], Zf[i + 3] = 0.5 - p, -q, -q, 0.5 + p
 
-    def _fill_floats(self, ks: list[float], t: float) -> None:
-        """R, ∂R/∂k and rhs of every (2×2) LMI from ``evaluate2``, in one write; eigen-cuts."""
-        g, n2 = self.gamma, self._n2
-        Rs: list[float] = []
-        Ds: list[float] = []
-        Zb, hypot = self._Z_bytes, math.hypot
-        for s, evaluate2, pack_eig, eig_at in self._float_plan:
-            try:
-                v = evaluate2(ks, t)
-            except ModelError:
-                raise
-            except Exception as exc:  # a user model may raise anything: name the LMI
-                raise ModelError(s.c.name, f"evaluate2 raised {type(exc).__name__}: "
-                                           f"{exc}") from exc
-            if len(v) != n2 or not math.isfinite(sum(v)):
-                raise ModelError(s.c.name, f"evaluate2 must return {n2} finite numbers "
-                                           f"(3 + 3·n_kd), got {v!r}")
-            r11, r12, r22 = v[0], v[1], v[2]
-            Rs += (r11, r12, r12, r22)
-            d12 = v[4::3]
-            Ds += v[3::3]
-            Ds += d12
-            Ds += d12
-            Ds += v[5::3]
-            # eigenvalues and eigen-cut rows: _eigen_cuts2 (proj2) written out, same operations
-            # (the float and array paths' rows are compared bit for bit in test_lmi_floats;
-            # the calls cost ≈ 1 µs of the §4.2 call, measured in alternating processes)
-            mean, half = 0.5 * (r11 + r22), 0.5 * (r11 - r22)
-            rad = hypot(half, r12)
-            if rad > 0.0:
-                p, q = 0.5 * (half / rad), 0.5 * (r12 / rad)
-            else:
-                p, q = math.copysign(0.5, half), 0.0
-            s.eig2 = (mean - rad, mean + rad)
-            pack_eig(Zb, eig_at, 0.5 - p, -q, -q, 0.5 + p, 0.5 + p, q, q, 0.5 - p)
-            s.used = 0
-            s.lam_at = _NO_LAM
-        self._rhs_l = rhs = [-g * r for r in Rs]
-        self._pack_data.pack_into(self._data_bytes, 0, *Rs, *Ds, *rhs)
-
-    def _fill_arrays(self, k: FloatArray, t: float) -> None:
-        """R, ∂R/∂k, ∂R/∂t through ``evaluate`` into the buffers; eigen-cuts; rhs."""
-        for s in self._states:
-            try:
-                s.c.evaluate(k, t, s.R, s.dR, s.dRt)
-            except ModelError:
-                raise
-            except Exception as exc:  # a user model may raise anything: name the LMI
-                raise ModelError(s.c.name, f"evaluate raised {type(exc).__name__}: "
-                                           f"{exc}") from exc
-        data = self._data
-        if not math.isfinite(float(np.dot(data, data))) and not np.isfinite(data).all():
-            self._name_bad()
-        Rl = self._Rv.tolist() if self._any_small else []
-        for s in self._states:
-            if s.small:
-                o = s.off
-                self._eigen_cuts2(s, Rl[o], Rl[o + 1], Rl[o + 3])
-            else:
-                sym_eig(s.R, s.eig, s.V)
-                V = s.V
-                np.multiply(V[:, None, :], V[None, :, :], out=s.W3)  # W[:, j] = vec(ξ_jξ_jᵀ)
-                self._Z[s.row0:s.row0 + s.r, s.off:s.off + s.rr] = s.W.T
-            s.used = 0
-            s.lam_at = _NO_LAM
-        rhs = self._rhs
-        np.multiply(self._Rv, -self.gamma, out=rhs)
-        if self._time_varying:
-            rhs -= self._dRtv
-        if self._any_small:
-            self._rhs_l = rhs.tolist()
-
-    def _eigen_cuts2(self, s: LmiState, r11: float, r12: float, r22: float) -> None:
-        """A 2×2 LMI's eigenvalues and its two eigen-cut rows of Z (ξ_min, then ξ_max).
-
-        One struct write; its padding zeroes the other LMIs' columns of these two rows, which
-        are zero (Z is block-diagonal).
-        """
-        lo, hi, p, q = proj2(r11, r12, r22)
-        s.eig2 = (lo, hi)
-        s.pack_eig.pack_into(self._Z_bytes, s.eig_rows_at, 0.5 - p, -q, -q, 0.5 + p,
-                             0.5 + p, q, q, 0.5 - p)
-
-    def _name_bad(self) -> None:
-        """Raise ModelError naming the first LMI whose R, ∂R/∂k or ∂R/∂t is not finite."""
-        for s in self._states:
-            if not (np.isfinite(s.R).all() and np.isfinite(s.dR).all()
-                    and np.isfinite(s.dRt).all()):
-                raise ModelError(s.c.name, "R, ∂R/∂k or ∂R/∂t is not finite")
-
-    def _kdot_of(self, z: FloatArray) -> FloatArray:
-        """The k̇ part of z = (u, k̇) (a view, kept while the caller passes the same buffer)."""
-        if z is not self._z_of_kdot:
-            self._z_of_kdot, self._kdot = z, z[self._m:]
-        return self._kdot
-
     def _rates(self, kdot: FloatArray) -> list[float]:
         """Stacked vec M = Σ_l ∂vec R/∂k_l k̇_l − rhs = vec(Ṙ(k̇) + γ_R R) (eq. 25) in ``_Mv``.
 
@@ -287,32 +190,29 @@ class LmiRows(LmiLayout):
         np.matmul(s.Z_slots, s.M, out=s.slack)
         return int(s.slack.argmax())
 
-    def refine(self, ctx: StepContext) -> bool:
+    def refine(self, kdot: FloatArray) -> bool:
         """Add the cut of λ_min(Ṙ(k̇*) + γ_R R) for every LMI where it is < −tol.
 
         An LMI larger than 2×2 gets one cut per eigenvalue of M below −tol (most negative
         first, within its per-step budget of n_refine cuts): at a repeated λ_min(R) = 0 the
         exact condition bounds a whole eigenspace of Ṙ, and one direction per re-solve used up
         the budget first (docs/lmi.md §2). A 2×2 LMI gets λ_min's cut.
+
+        Args:
+            kdot: The answer's k̇, shape (n_kd,).
+
+        Returns:
+            Whether rows changed (the QP must be solved again).
         """
-        kdot = self._kdot_of(ctx.z)
         kd = kdot.tolist()
         Ml = self._rates(kdot)
         changed = False
-        hypot = math.hypot
         for s in self._states:
             if s.used >= s.n_refine:
                 continue
-            if s.small:  # proj2 of M written out, same operations (test_lmi_predict checks)
+            if s.small:
                 o = s.off
-                m11, m12, m22 = Ml[o], Ml[o + 1], Ml[o + 3]
-                half = 0.5 * (m11 - m22)
-                rad = hypot(half, m12)
-                lam = 0.5 * (m11 + m22) - rad
-                if rad > 0.0:
-                    p, q = 0.5 * (half / rad), 0.5 * (m12 / rad)
-                else:
-                    p, q = math.copysign(0.5, half), 0.0
+                lam, _, p, q = proj2(Ml[o], Ml[o + 1], Ml[o + 3])
                 if s.predicts:
                     s.final_pq, s.final_lam = (p, q), lam
             else:
@@ -324,10 +224,7 @@ class LmiRows(LmiLayout):
             if not s.small:
                 self._add_cuts(s)
                 continue
-            if s.predicts:
-                slot = self._predict_slot(s, p, q)
-            else:
-                slot = self._slot(s)
+            slot = self._predict_slot(s, p, q) if s.predicts else self._slot(s)
             row = s.first_slot + slot
             z_row, a_row = self._row_views[row]
             # vec(ζζᵀ) of λ_min's eigenvector ζ, written on floats
@@ -370,14 +267,9 @@ class LmiRows(LmiLayout):
         return slot
 
     def _add_cuts(self, s: LmiState) -> None:
-        """Cuts of the eigenvectors of M (``_lam_min``'s s.wM, s.VM) with eigenvalue < −tol.
-
-        All of them for r > 2; λ_min's alone for r = 2 (as the float path, which the 2×2
-        LMIs normally take).
-        """
-        last = 0 if s.r == 2 else s.r - 1
+        """Cuts of the eigenvectors of M (``_lam_min``'s s.wM, s.VM) with eigenvalue < −tol."""
         for j, lam in enumerate(s.wM.tolist()):  # ascending
-            if lam >= -self.tol or s.used >= s.n_refine or j > last:
+            if lam >= -self.tol or s.used >= s.n_refine:
                 return
             row = s.first_slot + self._slot(s)
             z_row, a_row = self._row_views[row]
@@ -389,65 +281,29 @@ class LmiRows(LmiLayout):
             self._pen_f[row] = 0.0
             s.used += 1
 
-    def report(self, out: FloatArray) -> None:
+    def lam_min(self) -> float:
+        """Smallest eigenvalue over the LMIs' R at this step (after :meth:`fill`)."""
+        return min(float(s.eig[0]) for s in self._states)
+
+    def report(self, out: FloatArray, kdot: FloatArray) -> None:
         """Per LMI: eigenvalues of R (ascending), λ_min(Ṙ(k̇) + γ_R R), refinement cuts added.
 
         The last is named ``<lmi>.rounds``: one cut per round for a 2×2 LMI, one per negative
         eigenvalue of M and round for a larger one.
+
+        Args:
+            out: Output, shape (len(report_names),).
+            kdot: The chosen answer's k̇, shape (n_kd,).
         """
-        ctx = self._ctx  # the filter reports with ctx.z = the chosen solution
-        kdot = self._kdot_of(ctx.z) if ctx is not None else None
-        kd = kdot.tolist() if kdot is not None else []
+        kd = kdot.tolist()
         Ml: list[float] | None = None
         vals: list[float] = []
         for s in self._states:
-            if s.small:
-                vals += s.eig2
-            else:
-                vals += s.eig.tolist()
-            if kdot is None:
-                lam = math.nan
-            else:
-                at, lam = s.lam_at  # refine's last evaluation is usually at the final k̇
-                if at != kd:
-                    if Ml is None:
-                        Ml = self._rates(kdot)
-                    lam = self._lam_min(s, Ml)
+            vals += s.eig.tolist()
+            at, lam = s.lam_at  # refine's last evaluation is usually at the final k̇
+            if at != kd:
+                if Ml is None:
+                    Ml = self._rates(kdot)
+                lam = self._lam_min(s, Ml)
             vals += (lam, s.used)
-        if out is not self._report_out:  # the filter passes the same view at every call
-            if not (out.flags.c_contiguous and out.dtype == np.float64):
-                out[:] = vals
-                return
-            self._report_out, self._report_bytes = out, out.data.cast("B")
-        self._pack_report.pack_into(self._report_bytes, 0, *vals)
-
-    def guard_margin(self, k: FloatArray, t: float) -> float:
-        """Return min_i λ_min(R_i(k, t)) for the sample-exact guard (design §5).
-
-        −inf if some R_i is not finite (the guard then halves the step). Also usable on a
-        block that no filter compiled (e.g. to check a start point).
-        """
-        best = INF
-        if not self._states:
-            for c in self.constraints:
-                R = np.zeros((c.size, c.size))
-                c.value(k, t, R)
-                best = min(best, float(np.linalg.eigvalsh(R)[0]))
-            return best if best == best else -INF
-        kl: list[float] | None = None
-        for s in self._states:
-            if s.value2:  # floats all the way (the §4.2 LMIs)
-                if kl is None:
-                    kl = k.tolist()
-                lam = lam_min2(s.c.value2(kl, t))
-            else:
-                s.c.value(k, t, s.guard_R)
-                if s.r == 2:
-                    (a, b), (_, d) = s.guard_R.tolist()
-                    lam = lam_min2((a, b, d))
-                else:
-                    sym_eig(s.guard_R, s.wM, s.VM)
-                    lam = float(s.wM[0])
-            if not lam >= best:  # also NaN: a non-finite R must not pass the guard
-                best = lam if lam == lam else -INF
-        return best
+        out[:] = vals

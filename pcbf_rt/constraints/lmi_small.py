@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+from numpy.typing import NDArray
+
 Sym2 = tuple[float, float, float]
 """A symmetric 2×2 matrix as (m11, m12, m22)."""
 
@@ -54,3 +57,24 @@ def proj2(m11: float, m12: float, m22: float) -> tuple[float, float, float, floa
     if rad > 0.0:
         return mean - rad, mean + rad, 0.5 * (half / rad), 0.5 * (m12 / rad)
     return mean, mean, math.copysign(0.5, half), 0.0
+
+
+def sym_eig(M: NDArray[np.float64], w: NDArray[np.float64], V: NDArray[np.float64]) -> None:
+    """Ascending eigenvalues ``w`` and orthonormal eigenvectors ``V`` (columns) of symmetric M.
+
+    2×2 matrices use the closed form of :func:`eig2` (exact to rounding, ~20× cheaper than
+    LAPACK through NumPy); larger ones ``numpy.linalg.eigh`` (which reads the lower triangle).
+
+    Args:
+        M: Symmetric matrix, shape (r, r).
+        w: Output eigenvalues, shape (r,).
+        V: Output eigenvectors, shape (r, r).
+    """
+    if M.shape[0] == 2:
+        w[0], w[1], c, s = eig2((float(M[0, 0]), float(M[0, 1]), float(M[1, 1])))
+        V[0, 0], V[1, 0] = -s, c
+        V[0, 1], V[1, 1] = c, s
+        return
+    lam, vec = np.linalg.eigh(M)
+    w[:] = lam
+    V[:] = vec

@@ -1,0 +1,121 @@
+"""A symbolic model compiled into the evaluation contract (:mod:`pcbf_rt.evaluation`).
+
+:func:`compile_model` derives the two CasADi Functions once per model version
+(:mod:`pcbf_rt.symbolic.derive`); every filter gets its own :class:`SymbolicEvaluator`, which
+evaluates them through CasADi's buffer interface: the input vector and every output buffer are
+registered once, and a step's evaluation is one call with no argument conversion.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import casadi as ca
+import numpy as np
+
+from pcbf_rt.errors import ProblemError
+from pcbf_rt.evaluation import Evaluator, ModelLayout, Outputs, Program, spd
+from pcbf_rt.symbolic.derive import Derived, derive
+from pcbf_rt.symbolic.model import Model
+
+
+class SymbolicEvaluator(Evaluator):
+    """Evaluates a derived model's functions through ``casadi.Function.buffer``."""
+
+    def __init__(self, layout: ModelLayout, derived: Derived, inp: np.ndarray) -> None:
+        super().__init__(layout, inp)
+        self.derived = derived
+        self._rbuf, self._rows = derived.rows_fn.buffer()
+        self._nbuf, self._next = derived.next_fn.buffer()
+        self._rbuf.set_arg(0, memoryview(self.inp))
+        self._nbuf.set_arg(0, memoryview(self.inp))
+
+    def bind(self, out: Outputs) -> None:
+        """Register every output buffer with the two functions (sizes checked first)."""
+        super().bind(out)
+        for i, arr in enumerate((out.A, out.lo, out.hi, out.A2, out.lo2, out.hi2, out.rec,
+                                 out.lmi, out.q, out.stats)):
+            self._rbuf.set_res(i, memoryview(arr.reshape(-1)))
+        for i, arr in enumerate((out.D, out.E, out.g, out.k_next, out.R_next, out.x_next)):
+            self._nbuf.set_res(i, memoryview(arr.reshape(-1)))
+
+    def rows(self) -> None:
+        """Evaluate the rows function into the bound buffers."""
+        self._rows()
+
+    def next(self) -> None:
+        """Evaluate the one-step function into the bound buffers."""
+        self._next()
+
+    def calls(self) -> tuple[Callable[[], None], Callable[[], None]]:
+        """The two evaluations as zero-argument C-level callables (the hot path's)."""
+        return self._rows, self._next
+
+
+def _gains(model: Model) -> tuple[tuple[str, float], ...]:
+    out = []
+    if isinstance(model.alpha, (int, float)):
+        out.append(("alpha", float(model.alpha)))
+    if model.rhos and isinstance(model.alpha_rho, (int, float)):
+        out.append(("alpha_rho", float(model.alpha_rho)))
+    out += [(f"gamma of LMI {L.name!r}", L.gamma) for L in model.lmis]
+    return tuple(out)
+
+
+def compile_model(model: Model) -> Program:
+    """Derive ``model``'s functions and layout (cached until the model changes).
+
+    Raises:
+        ProblemError: For an invalid model (the message names the declaration).
+    """
+    cached = getattr(model, "_program", None)
+    if cached is not None and cached[0] == model.version:
+        return cached[1]
+    n_u = model.u.numel()
+    n_kd = sum(b.tangent_dim for b in model.blocks)
+    W = spd("W", model.W, max(n_u, 1))
+    V = spd("V", model.V, max(n_kd, 1))
+    derived = derive(model, ca.DM(W))
+    if model.polytope is None:
+        raise ProblemError(f"model {model.name!r}: give the input set (Model.input(lo=, hi=) "
+                           f"or Model.input_polytope)")
+    if model.polytope.n_u != n_u:
+        raise ProblemError(f"input polytope has {model.polytope.n_u} columns, the model "
+                           f"{n_u} inputs")
+    layout = ModelLayout(
+        name=model.name, state_names=model.state_names, input_names=model.input_names,
+        param_names=model.param_names,
+        measured_names=tuple(m.name for m in model.measured_inputs), n_kd=n_kd,
+        piece_names=tuple(p.name for p in model.pieces),
+        rho_names=tuple(c.name for c in model.rhos),
+        lmi_names=tuple(L.name for L in model.lmis), lmi_sizes=derived.lmi_sizes,
+        lmi_depends=derived.lmi_depends, rows=derived.rows, inputs=model.polytope, W=W, V=V,
+        mu=float(model.mu), k0=model.k0, gains=_gains(model),
+        measured_bounds=tuple(m.bounds for m in model.measured_inputs),
+        lmi_options=(model.lmi_refine, model.lmi_tol, model.lmi_predict))
+    if layout.n_in != derived.n_in:  # pragma: no cover - one layout, two places
+        raise ProblemError("internal: evaluator input layout mismatch")
+    _check_retraction(model, derived, layout)
+
+    def make(inp: np.ndarray) -> Evaluator:
+        return SymbolicEvaluator(layout, derived, inp)
+
+    program = Program(layout, make, model)
+    model._program = (model.version, program)  # type: ignore[attr-defined]
+    return program
+
+
+def _check_retraction(model: Model, derived: Derived, layout: ModelLayout) -> None:
+    """A custom retraction must satisfy R(k, 0) = k and ∂R/∂ξ(k, 0) = I (at k0)."""
+    if model.retract_fn is None:
+        return
+    k, xi = model.k, ca.SX.sym("xi", layout.n_kd)
+    R = ca.vec(ca.SX(model.retract_fn(k, xi)))
+    if R.numel() != layout.n_k:
+        raise ProblemError(f"retraction must return {layout.n_k} coordinates, got {R.numel()}")
+    fn = ca.Function("retract_check", [k, xi], [R, ca.jacobian(R, xi)])
+    at, jac = (np.asarray(v, dtype=float) for v in fn(model.k0, np.zeros(layout.n_kd)))
+    if not (np.allclose(at.ravel(), model.k0, atol=1e-12)
+            and jac.shape == (layout.n_k, layout.n_kd)
+            and np.allclose(jac, np.eye(layout.n_k, layout.n_kd), atol=1e-12)):
+        raise ProblemError("the retraction must satisfy retract(k, 0) = k and "
+                           "∂retract/∂ξ(k, 0) = I (checked at k0)")
