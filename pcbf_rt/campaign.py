@@ -42,8 +42,8 @@ H_SLACK_PER_DT = 0.1
 """Stated allowance c of the campaign's h ≥ −c·dt check [1/s·(unit of h)]."""
 RHO_TOL = 1e-8
 """ρ ≥ −RHO_TOL (and λ_min ≥ −RHO_TOL): the guard's tolerance 1e-12 + row_tol for the
-loosest shipped backend (DAQP, primal tolerance 1e-8; ``pcbf_rt.kstep``): a margin within the
-solver's accuracy of 0 is not backtracked for."""
+loosest shipped backend (DAQP, primal tolerance 1e-8; :mod:`pcbf_rt.guard`): a margin within
+the solver's accuracy of 0 is not backtracked for."""
 
 LEADER_KINDS = ("stop", "restart", "ramp", "sinusoid")
 REFERENCE_KINDS = ("constant", "sinusoid", "piecewise")
@@ -165,8 +165,8 @@ def run_acc_case(case: AccCase) -> CaseResult:
     """Replay one case and check every sample."""
     leader = leader_signal(case.leader_kind, case.leader_params)
     ref = reference_signal(case.reference_kind, case.reference_params)
-    problem = acc.make_problem(leader, mu=case.mu, gamma_h=case.gamma_h,
-                               gamma_rho=case.gamma_rho, k0=case.k0)
+    problem = acc.make_model(leader, mu=case.mu, gamma_h=case.gamma_h,
+                             gamma_rho=case.gamma_rho, k0=case.k0)
     flt = SafetyFilter(problem, backend=case.backend, dt=case.dt)
     traj = simulate(flt, case.x0, case.horizon, lambda t: ref.value(t))
     viol = acc.violations(traj.t, traj.x, traj.u, leader)
@@ -195,16 +195,15 @@ def random_lmi_case(rng: np.random.Generator, backend: str = "daqp") -> LmiCase:
 
 def run_lmi_case(case: LmiCase) -> CaseResult:
     """Replay one LMI case; λ_min of every LMI is re-evaluated at every sample's (k, t)."""
-    from pcbf_rt.constraints.lmi import LmiRows
     from pcbf_rt.models import lmi
 
     ref = reference_signal("sinusoid", case.reference_params)
-    flt = SafetyFilter(lmi.make_problem(), backend=case.backend, dt=case.dt)
+    flt = SafetyFilter(lmi.make_model(), backend=case.backend, dt=case.dt)
     traj = simulate(flt, lmi.X0, lmi.HORIZON, lambda t: ref.value(t))
     viol = lmi.violations(traj.t, traj.x, traj.u)
-    lmi_blocks = [b for b in flt.qp.blocks if isinstance(b, LmiRows)]
-    lam = min(b.guard_margin(k, float(t))
-              for b in lmi_blocks for k, t in zip(traj.k, traj.t, strict=True))
+    eig0 = [j for j, n in enumerate(traj.report_names) if n.endswith(".eig0")]
+    _, _, final = flt.values(traj.x[-1], traj.k[-1], float(traj.t[-1]))
+    lam = min(float(np.nanmin(traj.reports[:-1, eig0])), final)
     viol["lambda_min>=0"] = int(lam < -RHO_TOL)
     return CaseResult(len(traj.t), viol, lam, float(traj.h.min()),
                       dict(Counter(traj.status[:-1])))

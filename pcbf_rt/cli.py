@@ -22,7 +22,7 @@ import time
 import tomllib
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, NoReturn
+from typing import IO, TYPE_CHECKING, Any, NoReturn
 
 import pcbf_rt
 
@@ -78,7 +78,7 @@ def resolve(config: str) -> Path:
 
 
 def _load_all(configs: Sequence[str], err: IO[str], backend: str | None = None,
-              dt: float | None = None) -> list[Scenario] | None:
+              dt: float | None = None, max_steps: int | None = None) -> list[Scenario] | None:
     """Validate every config; print one line per bad one and return None if any failed."""
     from pcbf_rt.config import load
     from pcbf_rt.errors import ConfigError
@@ -86,7 +86,13 @@ def _load_all(configs: Sequence[str], err: IO[str], backend: str | None = None,
     scenarios, failed = [], False
     for arg in configs:
         try:
-            scenarios.append(load(resolve(arg), backend=backend, dt=dt))
+            scenario = load(resolve(arg), backend=backend, dt=dt)
+            if max_steps is not None and max_steps != scenario.data["scenario"]["max_steps"]:
+                from pcbf_rt.config import parse
+
+                scenario = parse(scenario.raw, scenario.source, backend=backend, dt=dt,
+                                 default_name=scenario.name, max_steps=max_steps)
+            scenarios.append(scenario)
         except ConfigError as exc:
             print(f"{PROG}: error: {exc}", file=err)
             failed = True
@@ -134,15 +140,70 @@ def _fmt(value: float | None) -> str:
     return "n/a" if value is None else f"{value:.4g}"
 
 
-def cmd_replay(args: argparse.Namespace, out: IO[str], err: IO[str]) -> int:
-    """``pcbf-rt replay``: run scenarios, write CSV, summary and figures."""
+IN_MEMORY_STEPS = 200_000
+"""Replays of more steps stream their trajectory to disk in chunks of this many samples."""
+PLOT_SAMPLES = 20_000
+"""At most this many samples of a streamed replay are kept for its figures."""
+
+
+def _check_dt(args: argparse.Namespace) -> None:
     if args.dt is not None and not (math.isfinite(args.dt) and args.dt > 0):
         raise UsageError(f"--dt = {args.dt!r}: must be a finite number of seconds > 0")
+
+
+def _run_one(scenario: Scenario, folder: Path, plot: bool, bar: Progress
+             ) -> tuple[dict[str, Any], list[Path]]:
+    """Replay one scenario, streaming long runs (CSV and summary built chunk by chunk)."""
+    from pcbf_rt import outputs
+
+    csv_path = folder / "trajectory.csv"
+    stream, builder = outputs.CsvStream(csv_path), outputs.SummaryBuilder(scenario)
+    every = max(1, scenario.steps // PLOT_SAMPLES)
+    kept: list[Any] = []
+
+    def on_chunk(chunk: Any) -> None:
+        stream.write(chunk)
+        builder.add(chunk)
+        if plot:
+            kept.append(decimated(chunk, every))
+
+    t0 = time.perf_counter()
+    try:
+        scenario.run(progress=bar, chunk=IN_MEMORY_STEPS, on_chunk=on_chunk)
+    finally:
+        stream.close()
+    summary = builder.result(time.perf_counter() - t0)
+    written = [csv_path, folder / "summary.json"]
+    outputs.write_summary(summary, written[1])
+    if plot and kept:
+        from pcbf_rt import plots
+        from pcbf_rt.stepper import concat
+
+        written += plots.write_figures(scenario, concat(kept), folder)
+    return summary, written
+
+
+def decimated(chunk: Any, every: int) -> Any:
+    """Every ``every``-th sample of a chunk (and its last one), for figures."""
+    if every == 1:
+        return chunk
+    from pcbf_rt.stepper import pick
+
+    idx = list(range(0, len(chunk.t), every))
+    if chunk.last_chunk and idx[-1] != len(chunk.t) - 1:
+        idx.append(len(chunk.t) - 1)
+    return pick(chunk, idx)
+
+
+def cmd_replay(args: argparse.Namespace, out: IO[str], err: IO[str]) -> int:
+    """``pcbf-rt replay``: run scenarios, write CSV, summary and figures."""
+    _check_dt(args)
     plot = not args.no_plot
     if plot and importlib.util.find_spec("matplotlib") is None:
         raise UsageError("figures need matplotlib (pip install 'pcbf_rt[plot]'); or pass "
                          "--no-plot")
-    scenarios = _load_all(args.configs, err, backend=args.backend, dt=args.dt)
+    scenarios = _load_all(args.configs, err, backend=args.backend, dt=args.dt,
+                          max_steps=args.max_steps)
     if scenarios is None:
         return EXIT_USAGE
     seen: dict[str, str] = {}
@@ -155,7 +216,6 @@ def cmd_replay(args: argparse.Namespace, out: IO[str], err: IO[str]) -> int:
     if root.exists() and not root.is_dir():
         raise UsageError(f"--out {root}: exists and is not a directory")
 
-    from pcbf_rt import outputs
     from pcbf_rt.errors import PcbfError
 
     code = EXIT_OK
@@ -167,55 +227,58 @@ def cmd_replay(args: argparse.Namespace, out: IO[str], err: IO[str]) -> int:
         except OSError as exc:
             raise UsageError(f"--out {root}: cannot create {folder}: {exc.strerror}") from None
         bar = Progress(scenario.name, err, enabled=not args.quiet)
-        t0 = time.perf_counter()
         try:
-            traj = scenario.run(progress=bar)
+            summary, written = _run_one(scenario, folder, plot, bar)
+        except OSError as exc:
+            bar.close()
+            raise UsageError(f"--out {root}: cannot write {exc.filename or folder}: "
+                             f"{exc.strerror}") from None
         except Exception as exc:  # one line, no traceback; the other scenarios still run
             bar.close()
             what = str(exc) if isinstance(exc, PcbfError) else f"{type(exc).__name__}: {exc}"
             print(f"{PROG}: error: {scenario.source}: run failed: {what}", file=err)
             if created:
+                for f in folder.iterdir():
+                    f.unlink()
                 folder.rmdir()
             code = EXIT_VIOLATION
             continue
         bar.close()
-        wall = time.perf_counter() - t0
-        summary = outputs.summarize(scenario, traj, wall)
-        written = [folder / "trajectory.csv", folder / "summary.json"]
-        try:
-            outputs.write_csv(traj, written[0])
-            outputs.write_summary(summary, written[1])
-            if plot:
-                from pcbf_rt import plots
-
-                written += plots.write_figures(scenario, traj, folder)
-        except OSError as exc:
-            raise UsageError(f"--out {root}: cannot write {exc.filename or folder}: "
-                             f"{exc.strerror}") from None
         bad = {k: v for k, v in summary["violations"].items() if v}
-        if bad:
+        unsafe = summary["unsafe_steps"]
+        if bad or unsafe:
             code = EXIT_VIOLATION
-            text = ", ".join(f"{k} ({v} samples)" for k, v in bad.items())
-            print(f"{PROG}: {scenario.source}: {scenario.name}: safety limits violated: {text}",
-                  file=err)
+            text = ", ".join([*(f"{k} ({v} samples)" for k, v in bad.items()),
+                              *([f"unsafe ({unsafe} steps)"] if unsafe else [])])
+            print(f"{PROG}: {scenario.source}: {scenario.name}: safety lost: {text}", file=err)
         if not args.quiet:
-            rho = summary["min_rho"]
-            worst = min(rho, key=lambda n: math.inf if rho[n] is None else rho[n], default=None)
-            us = summary["solve_us"]
-            print(f"{scenario.name}: {summary['steps']} steps of {scenario.dt:g} s on "
-                  f"{scenario.backend} in {wall:.2f} s; min h = {_fmt(summary['min_h'])}, "
-                  f"min ρ = {_fmt(rho[worst]) if worst else 'n/a'}"
-                  f"{f' ({worst})' if worst else ''}, violations: "
-                  f"{sum(summary['violations'].values())}; solve p50 {_fmt(us['p50'])} µs, "
-                  f"p99 {_fmt(us['p99'])} µs", file=out)
+            print(summary_line(scenario, summary), file=out)
             for path in written:
                 print(f"  wrote {_shown(path)}", file=out)
     return code
 
 
+def summary_line(scenario: Scenario, summary: dict[str, Any]) -> str:
+    """The one-line summary of a replay (printed by ``replay``)."""
+    rho = {k: v for k, v in summary["min_rho"].items() if k in scenario.layout.rho_names}
+    lam = {k: v for k, v in summary["min_rho"].items() if k in scenario.layout.lmi_names}
+    parts = [f"{scenario.name}: {summary['steps']} steps of {scenario.dt:g} s on "
+             f"{scenario.backend} in {summary.get('wall_s', 0.0):.2f} s; min h = "
+             f"{_fmt(summary['min_h'])}"]
+    for label, values in (("min ρ", rho), ("min λ_min", lam)):
+        if values:
+            worst = min(values, key=lambda n: math.inf if values[n] is None else values[n])
+            parts.append(f"{label} = {_fmt(values[worst])} ({worst})")
+    us = summary["solve_us"]
+    parts.append(f"violations: {sum(summary['violations'].values())}, unsafe steps: "
+                 f"{summary['unsafe_steps']}; solve p50 {_fmt(us['p50'])} µs, p99 "
+                 f"{_fmt(us['p99'])} µs")
+    return ", ".join(parts)
+
+
 def cmd_check(args: argparse.Namespace, out: IO[str], err: IO[str]) -> int:
     """``pcbf-rt check``: validate configs without running them."""
-    scenarios = _load_all(args.configs, err)
+    scenarios = _load_all(args.configs, err, max_steps=args.max_steps)
     if scenarios is None:
         return EXIT_USAGE
     if not args.quiet:
@@ -227,6 +290,7 @@ def cmd_check(args: argparse.Namespace, out: IO[str], err: IO[str]) -> int:
 
 def cmd_list(args: argparse.Namespace, out: IO[str], err: IO[str]) -> int:
     """``pcbf-rt list``: the shipped configs and the registry's models, one line each."""
+    from pcbf_rt.errors import ConfigError
     from pcbf_rt.models import registry
 
     folder = shipped_dir()
@@ -247,9 +311,14 @@ def cmd_list(args: argparse.Namespace, out: IO[str], err: IO[str]) -> int:
     width = max((len(n) for n, _ in rows), default=0)
     for name, text in rows:
         print(f"  {name:<{width}}  {text}", file=out)
-    print("models (scenario.model):", file=out)
-    for spec in registry.MODELS.values():
-        print(f"  {spec.name:<{width}}  {spec.summary}", file=out)
+    print("models (scenario.model; or 'package.module:function'):", file=out)
+    for name in registry.names():
+        try:
+            spec = registry.get(name)
+            text = spec.summary + ("" if spec.origin == "built-in" else f" [{spec.origin}]")
+        except ConfigError as exc:
+            text = f"(cannot load: {exc})"
+        print(f"  {name:<{width}}  {text}", file=out)
     return EXIT_OK
 
 
@@ -278,6 +347,8 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--out", default="out", metavar="DIR",
                         help="output folder (default: out)")
     replay.add_argument("--no-plot", action="store_true", help="skip the PNG figures")
+    replay.add_argument("--max-steps", type=int, metavar="N",
+                        help="override scenario.max_steps (refuse longer runs)")
     replay.add_argument("--quiet", action="store_true",
                         help="print nothing but errors (no progress bar, no paths)")
     replay.set_defaults(run=cmd_replay)
@@ -289,6 +360,8 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("configs", nargs="+", metavar="CONFIG",
                        help="config file, or the name of a shipped config")
     check.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    check.add_argument("--max-steps", type=int, metavar="N",
+                       help="override scenario.max_steps (refuse longer runs)")
     check.set_defaults(run=cmd_check)
 
     from pcbf_rt.bench.cli import add_arguments as bench_arguments  # options only; light

@@ -3,25 +3,22 @@
 The building blocks (typed keys, tables, tagged tables, one-line errors) are in
 :mod:`pcbf_rt.schema`; loading, the checks that need a built model, and runnable scenarios are
 in :mod:`pcbf_rt.config`. ``docs/cli.md`` documents the same keys (a test checks it against
-:func:`reference_rows`).
+:func:`pcbf_rt.config.reference_rows`).
 
 Layout of a config: ``[scenario]`` (what to run), ``[initial]`` (x(0), k(0)), ``[model]`` (μ,
-class-K gains and limits of the model: :data:`MODEL_TABLES`), ``[filter]`` (backend, policy,
-guard, ``[filter.solver]``), ``[signals]`` (:data:`SIGNAL_TABLES`, kinds :data:`LEADER` and
-:data:`REFERENCE`) and ``[limits]`` (:data:`LIMIT_TABLES`, the true safety limits counted as
-violations).
+class-K gains and limits of the model: each model's own table, :mod:`pcbf_rt.models.builtin`),
+``[filter]`` (backend, policy, guard, ``[filter.solver]``), ``[signals]`` (the model's signals,
+kinds :data:`LEADER`, :data:`REFERENCE` and :data:`SIGNAL`) and ``[limits]`` (the true safety
+limits counted as violations).
 """
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pcbf_rt.backends.base import SolverOptions
 from pcbf_rt.errors import BackendError
-from pcbf_rt.models import acc, lmi, registry
-from pcbf_rt.models.registry import ModelSpec
 from pcbf_rt.record import InfeasiblePolicy
 from pcbf_rt.schema import (
     Boolean,
@@ -36,6 +33,10 @@ from pcbf_rt.schema import (
     Text,
     fail,
 )
+
+if TYPE_CHECKING:
+    from pcbf_rt.evaluation import ModelLayout
+    from pcbf_rt.models.registry import ModelSpec
 
 
 def _same_length(a: str, b: str) -> Callable[[dict[str, Any]], tuple[str, str] | None]:
@@ -77,72 +78,24 @@ REFERENCE = Tagged({
 }, what="reference signal kind")
 """Reference input u_ref(t)."""
 
-def _defaults(make_problem: Callable[..., Any]) -> dict[str, Any]:
-    """Keyword defaults of a model's ``make_problem`` (the schema defaults follow the model)."""
-    return {name: p.default for name, p in inspect.signature(make_problem).parameters.items()
-            if p.default is not inspect.Parameter.empty}
+SIGNAL = Tagged({
+    "constant": Table((Key("value", _ANY, "w = value"),)),
+    "linear": Table((Key("start", _ANY, "w(0)"), Key("speed", _ANY, "ẇ; w = start + speed·t"))),
+    "piecewise_linear": Table(
+        (Key("times", Numbers(increasing=True), "knot times [s]"),
+         Key("values", Numbers(), "w at each knot; linear between, constant outside")),
+        checks=(_same_length("times", "values"),)),
+    "piecewise_constant": REFERENCE.variants["piecewise_constant"],
+    "sinusoid": REFERENCE.variants["sinusoid"],
+    "rate": Table((Key("of", Text(), "name of the signal whose time derivative this is"),)),
+}, what="signal kind")
+"""A measured input of a user model as a function of time (or the rate of another signal)."""
 
+TOL = Key("tol", Number(ge=0), "tolerance on every limit", 1e-9)
+"""The tolerance key of every ``[limits]`` table."""
 
-_ACC, _LMI = _defaults(acc.make_problem), _defaults(lmi.make_problem)
-MODEL_TABLES: dict[str, Table] = {
-    "acc": Table((
-        Key("mu", Number(gt=0), "weight μ on ‖k̇‖² (paper: 0.1)", _ACC["mu"]),
-        Key("gamma_h", Number(ge=1), "α(y) = γ_h·y of the barrier rows; ≥ 1 (Proposition 3)",
-            _ACC["gamma_h"]),
-        Key("gamma_rho", Number(gt=0), "α_ρ(y) = γ_ρ·y of the ρ rows (paper: 1)",
-            _ACC["gamma_rho"]),
-        Key("v_max", Number(gt=0), "speed limit [m/s] (ρ3 and the v ≤ v_max limit)",
-            _ACC["v_max"]),
-        Key("u_max", Number(gt=0), "input bound |u| ≤ u_max [m/s²]", _ACC["u_max"]),
-        Key("fused", Boolean(), "fill all rows in one pass (true) or piece by piece, the "
-            "reference path (false); the numbers are identical", _ACC["fused"]),
-    ), doc="adaptive cruise (paper §4.1)"),
-    "lmi": Table((
-        Key("mu", Number(gt=0), "weight μ on ‖k̇‖²", _LMI["mu"]),
-        Key("gamma_h", Number(gt=0), "α(y) = γ_h·y of the barrier row", _LMI["gamma_h"]),
-        Key("gamma_R", Number(gt=0), "γ_R of the LMI rows Ṙ + γ_R R ⪰ 0 (eq. 25)",
-            _LMI["gamma_R"]),
-        Key("n_refine", Integer(ge=0), "refinement cut rows per LMI (design §4)",
-            _LMI["n_refine"]),
-        Key("predict", Boolean(), "a predicted cut per LMI along its null "
-            "direction extrapolated from the last two steps (docs/lmi.md §2)", _LMI["predict"]),
-        Key("lqr_Q", Matrix(2, 2), "LQR state weight giving P(0), K(0) (default: identity)",
-            None),
-        Key("lqr_R", Matrix(1, 1), "LQR input weight giving P(0), K(0) (default: [[1]])", None),
-        Key("b0", Number(gt=0), "b(0), the initial level of D_h (paper: 1e-6)", _LMI["b0"]),
-        Key("sampled", Boolean(), "sampled-data barrier row (true) or the published row of "
-            "eq. 9 (false)", _LMI["sampled"]),
-        Key("rate_limit", Number(gt=0), "κ of the rate limit |Ṗ_l| ≤ κ on P's entries [1/s]",
-            _LMI["rate_limit"]),
-    ), doc="constrained double integrator (paper §4.2)"),
-}
-"""The ``[model]`` table of each registered model: μ, the class-K gains, model limits."""
-
-_TOL = Key("tol", Number(ge=0), "tolerance on every limit", 1e-9)
-LIMIT_TABLES: dict[str, Table] = {
-    "acc": Table((
-        Key("v_max", Number(gt=0), "speed limit counted by `v<=vmax` [m/s] (default: "
-            "model.v_max)", None),
-        Key("u_max", Number(gt=0), "input limit counted by `|u|<=umax` [m/s²] (default: "
-            "model.u_max)", None),
-        _TOL,
-    ), doc="counted: p<=d, v>=0, v<=vmax, |u|<=umax"),
-    "lmi": Table((_TOL,), doc="counted: |x1|<=1, |u|<=1"),
-}
-"""The ``[limits]`` table of each model: the true safety limits a run is checked against."""
-
-SIGNAL_TABLES: dict[str, Table] = {
-    "acc": Table((
-        Key("leader", LEADER, "leader position d(t) [m], non-decreasing"),
-        Key("reference", REFERENCE, "reference input u_ref(t) [m/s²] (paper: 1)",
-            {"kind": "constant", "value": 1.0}),
-    )),
-    "lmi": Table((
-        Key("reference", REFERENCE, "reference input u_ref(t) (paper: 0.5 + cos 6t)",
-            {"kind": "sinusoid", "offset": 0.5, "amplitudes": [1.0], "omegas": [6.0]}),
-    )),
-}
-"""The ``[signals]`` table of each registered model."""
+MAX_STEPS = 10_000_000
+"""The default ceiling on a replay's steps (``scenario.max_steps``, ``--max-steps``)."""
 
 NAME_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.\-]*"
 
@@ -177,10 +130,12 @@ SCENARIO = Table((
     Key("name", Text(pattern=NAME_PATTERN, pattern_doc="name of letters, digits, '_', '.', '-'"),
         "scenario name; outputs go to OUT/<name>/ (default: the file name without .toml)", None),
     Key("description", Text(), "one line shown by `pcbf-rt list` and in figure titles", ""),
-    Key("model", Text(choices=registry.names(), what="model"),
-        "registry model (see `pcbf-rt list`)"),
+    Key("model", Text(), "a built-in or registered model (see `pcbf-rt list`), or "
+        "'package.module:function' (imports and runs that module)"),
     Key("horizon", Number(gt=0), "final time [s]"),
     Key("dt", Number(gt=0), "control period = integration step [s]; steps = round(horizon/dt)"),
+    Key("max_steps", Integer(ge=1), "refuse runs of more steps than this (their CSV is "
+        "≈ 200 bytes a step; raise it for longer runs)", MAX_STEPS),
 ), checks=(_dt_within_horizon,))
 
 _SOLVER_DEFAULTS = SolverOptions()
@@ -197,40 +152,34 @@ FILTER = Table((
         "what to do when the QP cannot be solved", InfeasiblePolicy.SLACK.value),
     Key("guard", Boolean(), "keep every ρ ≥ 0 (λ_min ≥ 0) at every sample by backtracking "
         "the k-step", True),
-    Key("max_refine_rounds", Integer(ge=0), "re-solves per step for LMI refinement (default: "
-        "the model's budget)", None),
+    Key("sample_exact", Boolean(), "check the one-step conditions after each solve and tighten "
+        "the default rows by the measured truncation (docs/design.md §5)", True),
+    Key("safe_tol", Number(gt=0), "a sample is safe if h, every ρ and every λ_min are ≥ "
+        "−safe_tol", 1e-6),
+    Key("max_refine_rounds", Integer(ge=0), "re-solves per step for LMI refinement and "
+        "sample-exact rounds (default: the model's budget)", None),
     Key("deadline", Number(gt=0), "per-call solver time budget [s]; slower calls are reported "
         "as deadline misses (default: none)", None),
     Key("solver", SOLVER, "solver settings"),
 ), doc="the safety filter")
 
 
-def schema(model: ModelSpec) -> Table:
+def schema(model: ModelSpec, layout: ModelLayout, signals: Table) -> Table:
     """The full config schema of one model (the only place config keys are declared)."""
     initial = Table((
-        Key("x", Numbers(length=len(model.state_names), names=model.state_names),
-            "start state x(0)"),
-        Key("k", Numbers(length=len(model.param_names), names=model.param_names),
+        Key("x", Numbers(length=layout.n_x, names=layout.state_names), "start state x(0)"),
+        Key("k", Numbers(length=layout.n_k, names=layout.param_names),
             "start parameter k(0) (default: the model's, e.g. the paper's)", None),
     ))
     return Table((
         Key("scenario", SCENARIO, "what to run"),
         Key("initial", initial, "start of the run"),
-        Key("model", MODEL_TABLES[model.name], "μ, class-K gains and limits of the model"),
+        Key("model", model.params, "μ, class-K gains and limits of the model"),
         Key("filter", FILTER, "the safety filter"),
-        Key("signals", SIGNAL_TABLES[model.name], "scenario signals"),
-        Key("limits", LIMIT_TABLES[model.name], "true safety limits counted as violations "
-            "(default: the model's own)"),
+        Key("signals", signals, "scenario signals"),
+        Key("limits", model.limits, "true safety limits counted as violations (default: the "
+            "model's own)"),
     ))
-
-
-def reference_rows() -> dict[str, list[tuple[str, str, str, str]]]:
-    """Documentation rows (key, type, default, doc) of the schema, per model."""
-    return {name: schema(spec).reference() for name, spec in registry.MODELS.items()}
-
-
-RATE_KEY = {"linear": "speed", "piecewise_linear": "positions", "sinusoid": "speed"}
-"""The leader key that decides whether a leader of each kind moves backwards."""
 
 
 class AnyValue(Spec):
@@ -245,6 +194,10 @@ class AnyValue(Spec):
         return value
 
 
+TOP_LEVEL = ("scenario", "initial", "model", "filter", "signals", "limits")
+"""The top-level tables of every config."""
+
+
 def top_level() -> Table:
     """The top-level key names (the same for every model), values unchecked."""
-    return Table(tuple(Key(k.name, AnyValue(), k.doc, None) for k in schema(registry.ACC).keys))
+    return Table(tuple(Key(k, AnyValue(), k, None) for k in TOP_LEVEL))

@@ -8,6 +8,7 @@ matplotlib is imported only when a figure is drawn, and figures are built on
 * ``fig4.png`` (LMI example): both eigenvalues of each R_i, h, and u against u_ref and its bounds.
 * ``fig5.png`` (LMI example): phase portrait with the trajectory, the |x1| ≤ 1 bounds and the
   ellipses D_h(k) = {x : ½xᵀPx ≤ b} coloured by time.
+* ``timeseries.png`` (any other model): states, inputs against u_ref, h and ρ over time.
 """
 
 from __future__ import annotations
@@ -49,14 +50,21 @@ def _bounds(ax: Axes, lo: float, hi: float, label: str) -> None:
     ax.axhline(hi, color="k", ls="--", lw=0.8)
 
 
-def _inputs(ax: Axes, traj: Trajectory, bounds: tuple[float, float]) -> None:
+def _inputs(ax: Axes, traj: Trajectory, bounds: tuple[float, float] | None, j: int = 0) -> None:
     steps = traj.steps
     t = traj.t[:steps]
-    ax.step(t, traj.u[:steps, 0], where="post", color="tab:blue", lw=1.4, label="u (filtered)")
-    ax.plot(t, traj.u_ref[:steps, 0], color="tab:orange", ls="--", lw=1.2, label="u_ref")
-    _bounds(ax, bounds[0], bounds[1], "input bounds")
-    ax.set_ylabel("input u")
+    if bounds is not None:  # drawn first and thin, so a reference on a bound stays visible
+        _bounds(ax, bounds[0], bounds[1], "input bounds")
+    ax.plot(t, traj.u_ref[:steps, j], color="tab:orange", ls=(0, (4, 2)), lw=2.4, alpha=0.9,
+            label="u_ref", zorder=3)
+    ax.step(t, traj.u[:steps, j], where="post", color="tab:blue", lw=1.3, label="u (filtered)",
+            zorder=4)
+    ax.set_ylabel(f"input {traj.input_names[j]}")
     ax.legend(loc="best", fontsize=8)
+
+
+def _zero(ax: Axes) -> None:
+    ax.axhline(0.0, color="tab:red", lw=0.8, label="0 (safe-set boundary)")
 
 
 def acc_figure(scenario: Scenario, traj: Trajectory) -> Figure:
@@ -64,8 +72,8 @@ def acc_figure(scenario: Scenario, traj: Trajectory) -> Figure:
     fig = _figure(2, 2, _title(scenario, "adaptive cruise (cf. paper Fig. 3)"), (11.0, 7.0))
     (a, b), (c, d) = fig.axes[0:2], fig.axes[2:4]
     t = traj.t
-    leader = scenario.signals["leader"]
-    dpos = np.array([leader.value(float(ti)) for ti in t])
+    dpos = traj.signals["d"] if "d" in traj.signals else np.array(
+        [scenario.signals["leader"].value(float(ti)) for ti in t])
     p0, v0 = traj.k[:, 0], traj.k[:, 1]
     a.plot(t, traj.x[:, 0], color="tab:blue", label="ego p")
     a.plot(t, dpos, color="tab:red", label="leader d(t)")
@@ -80,14 +88,16 @@ def acc_figure(scenario: Scenario, traj: Trajectory) -> Figure:
     b.set_ylabel("velocity [m/s]")
     b.legend(loc="best", fontsize=8)
 
-    _inputs(c, traj, scenario.model.input_bounds(scenario.params))
+    _inputs(c, traj, scenario.model.input_bounds(scenario.params)
+            if scenario.model.input_bounds else None)
     c.set_ylabel("input u [m/s²]")
 
-    d.plot(t, traj.h, color="k", lw=1.4, label="h = min(h0, h1, h2)")
+    d.plot(t, traj.h, color="k", lw=1.4, label="h = min(h0, h1, h2) [m]")
     for i, name in enumerate(traj.rho_names):
-        d.plot(t, traj.rho[:, i], lw=1.0, label=name)
-    d.axhline(0.0, color="tab:red", lw=0.8)
-    d.set_ylabel("h, ρ")
+        unit = "[m]" if name == "rho1" else "[m/s]"
+        d.plot(t, traj.rho[:, i], lw=1.0, label=f"{name} {unit}")
+    _zero(d)
+    d.set_ylabel("h [m], ρ1 [m], ρ2, ρ3 [m/s] (symlog)")
     d.set_yscale("symlog", linthresh=1e-2)
     low = float(np.nanmin([np.nanmin(traj.h), np.nanmin(traj.rho)]))
     d.set_ylim(bottom=min(low * 1.5, -2e-3))
@@ -117,17 +127,20 @@ def lmi_eigen_figure(scenario: Scenario, traj: Trajectory) -> Figure:
         j = 0
         while f"{name}.eig{j}" in index:
             ax.plot(t, traj.reports[:steps, index[f"{name}.eig{j}"]], lw=1.2,
-                    label=f"λ{j}({name})")
+                    label=f"λ{j}({name})" + (" = λ_min" if j == 0 else ""))
             j += 1
-        ax.axhline(0.0, color="tab:red", lw=0.8)
-        ax.set_ylabel(f"eigenvalues of {name}")
+        _zero(ax)
+        ax.set_yscale("symlog", linthresh=1e-3)  # λ_min near 0 stays readable
+        ax.set_ylabel(f"eigenvalues of {name} (symlog)")
         ax.legend(loc="best", fontsize=8)
     ax_h = axes[len(lmis)]
     ax_h.plot(traj.t, traj.h, color="k", lw=1.2, label="h = b − ½xᵀPx")
-    ax_h.axhline(0.0, color="tab:red", lw=0.8)
-    ax_h.set_ylabel("h")
+    _zero(ax_h)
+    ax_h.set_yscale("symlog", linthresh=1e-4)
+    ax_h.set_ylabel("h (symlog)")
     ax_h.legend(loc="best", fontsize=8)
-    _inputs(axes[len(lmis) + 1], traj, scenario.model.input_bounds(scenario.params))
+    _inputs(axes[len(lmis) + 1], traj, scenario.model.input_bounds(scenario.params)
+            if scenario.model.input_bounds else None)
     spare = axes[panels:]
     if spare and "b" in traj.param_names:
         ax_b = spare[0]
@@ -183,11 +196,36 @@ def lmi_phase_figure(scenario: Scenario, traj: Trajectory, n_ellipses: int = 25)
     return fig
 
 
+def generic_figure(scenario: Scenario, traj: Trajectory) -> Figure:
+    """States, inputs against u_ref, and h, ρ over time: any model."""
+    m = len(traj.input_names)
+    fig = _figure(2 + m, 1, _title(scenario, scenario.model.name), (10.0, 2.4 * (2 + m) + 0.8))
+    axes = fig.axes
+    for i, name in enumerate(traj.state_names):
+        axes[0].plot(traj.t, traj.x[:, i], lw=1.2, label=name)
+    axes[0].set_ylabel("state x")
+    axes[0].legend(loc="best", fontsize=8)
+    bounds = scenario.model.input_bounds(scenario.params) if scenario.model.input_bounds else None
+    for j in range(m):
+        _inputs(axes[1 + j], traj, bounds, j)
+    ax = axes[1 + m]
+    ax.plot(traj.t, traj.h, color="k", lw=1.4, label="h = min_j h_j")
+    for i, name in enumerate(traj.rho_names):
+        ax.plot(traj.t, traj.rho[:, i], lw=1.0, label=name)
+    _zero(ax)
+    ax.set_yscale("symlog", linthresh=1e-3)
+    ax.set_ylabel("h, ρ (symlog)")
+    ax.set_xlabel("t [s]")
+    ax.legend(loc="best", fontsize=8)
+    return fig
+
+
 FIGURES: dict[str, tuple[tuple[str, Any], ...]] = {
     "acc": (("fig3.png", acc_figure),),
     "lmi": (("fig4.png", lmi_eigen_figure), ("fig5.png", lmi_phase_figure)),
+    "generic": (("timeseries.png", generic_figure),),
 }
-"""Figure files drawn for each model figure kind (see ``ModelSpec.figure_kind``)."""
+"""Figure files drawn for each model figure kind (see ``ModelSpec.figure``)."""
 
 
 def write_figures(scenario: Scenario, traj: Trajectory, out_dir: Path) -> list[Path]:
@@ -202,7 +240,7 @@ def write_figures(scenario: Scenario, traj: Trajectory, out_dir: Path) -> list[P
         The PNG paths written.
     """
     paths = []
-    for filename, draw in FIGURES[scenario.model.figure_kind]:
+    for filename, draw in FIGURES[scenario.model.figure]:
         path = out_dir / filename
         fig = draw(scenario, traj)
         fig.savefig(path, dpi=DPI)

@@ -37,7 +37,7 @@ from pcbf_rt.constraints.base import FloatArray
 from pcbf_rt.constraints.lmi import LmiRows
 from pcbf_rt.errors import BackendError, ProblemError
 from pcbf_rt.filter import SafetyFilter
-from pcbf_rt.problem import Problem
+from pcbf_rt.filter_parts import as_program
 
 SOLVERS = ("clarabel", "cvxpy-clarabel", "cvxpy-scs")
 """Exact-SDP solvers."""
@@ -110,21 +110,18 @@ class SdpBackend(Backend):
         self._cqp = qp
         self._lmis, self._keep = _lmi_blocks(qp)
         if not self._lmis:
-            raise ProblemError("SdpBackend needs a problem with at least one LmiRows block")
+            raise ProblemError("SdpBackend needs a problem with at least one LMI")
         self._rows = np.flatnonzero(self._keep)
         self._m = qp.layout.n_u
         self._states = [s for _, _, blk in self._lmis for s in blk._states]
-        self._gammas = [blk.gamma for _, _, blk in self._lmis for _ in blk._states]
+        self._of = [(blk, j) for _, _, blk in self._lmis for j in range(len(blk._states))]
         self._eps = max(self.options.eps, MIN_EPS)
         self._signature: tuple[bytes, bytes] | None = None
 
     def _lmi_data(self, i: int) -> tuple[FloatArray, FloatArray]:
         """(M0, dR) of LMI i: M0 = γ_R R + ∂R/∂t, dR of shape (n_kd, r, r)."""
-        s = self._states[i]
-        M0 = self._gammas[i] * s.R
-        if s.c.time_varying:
-            M0 = M0 + s.dRt
-        return M0, s.dR
+        blk, j = self._of[i]
+        return blk.matrices(j)
 
     def _sides(self, qp: CompiledQP) -> tuple[np.ndarray, np.ndarray]:
         """Rows (of the non-LMI rows) whose lower / upper bound is finite this step."""
@@ -332,7 +329,7 @@ class SdpBackend(Backend):
         return ", ".join(out)
 
 
-def exact_filter(problem: Problem, dt: float = 0.01, *, solver: str = "clarabel",
+def exact_filter(problem: Any, dt: float = 0.01, *, solver: str = "clarabel",
                  solver_options: SolverOptions | None = None, **kwargs: Any) -> SafetyFilter:
     """A :class:`SafetyFilter` that solves each step as the exact SDP (paper formulation).
 
@@ -341,7 +338,7 @@ def exact_filter(problem: Problem, dt: float = 0.01, *, solver: str = "clarabel"
     still relaxes the cut QP. Reference use only: ≈ 0.2 ms (Clarabel) to 4 ms (cvxpy) a step.
 
     Args:
-        problem: A problem with at least one :class:`~pcbf_rt.constraints.lmi.LmiRows` block.
+        problem: A symbolic model or callable problem with at least one LMI.
         dt: Control period in [s].
         solver: One of :data:`SOLVERS`.
         solver_options: Shared tolerances.
@@ -351,10 +348,11 @@ def exact_filter(problem: Problem, dt: float = 0.01, *, solver: str = "clarabel"
         The exact-mode filter (its ``report_names`` match the cut filter's).
 
     Raises:
-        ProblemError: If the problem has no LMI block.
+        ProblemError: If the problem has no LMI.
         BackendError: For an unknown solver name.
     """
-    if not any(isinstance(b, LmiRows) for b in problem.blocks):
-        raise ProblemError(f"problem {problem.name!r} has no LmiRows block: nothing is exact")
+    layout = as_program(problem).layout
+    if not layout.lmi_names:
+        raise ProblemError(f"problem {layout.name!r} has no LMI: nothing is exact")
     return SafetyFilter(problem, SdpBackend(solver, solver_options), dt,
                         solver_options=solver_options, max_refine_rounds=0, **kwargs)

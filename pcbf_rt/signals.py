@@ -285,6 +285,28 @@ class Minimum(Signal):
         return min(self.a.rate(t), self.b.rate(t))
 
 
+@dataclass(frozen=True)
+class RateOf(Signal):
+    """The time derivative of another signal (e.g. a measured range rate)."""
+
+    base: Signal
+    kind: str = field(default="rate", init=False)
+
+    def value(self, t: float) -> float:
+        """Return the base signal's rate."""
+        return self.base.rate(t)
+
+    def rate(self, t: float) -> float:
+        """Not needed of a measured rate; NaN."""
+        return math.nan
+
+    def expr(self, t: Any) -> Any:
+        """The derivative of the base's expression."""
+        import casadi as ca
+
+        return ca.jacobian(self.base.expr(t), t)
+
+
 def leader_is_monotone(signal: Signal, t_end: float) -> bool:
     """Whether a leader profile never moves backwards on [0, t_end] (ḋ ≥ 0)."""
     return signal.min_rate(t_end) >= 0.0
@@ -312,7 +334,15 @@ _REFERENCE_BUILDERS: dict[str, Callable[[Mapping[str, Any]], Signal]] = {
                                       _floats(p["omegas"]), _floats(p.get("phases") or ())),
     "piecewise_constant": lambda p: PiecewiseConstant(_floats(p["times"]), _floats(p["values"])),
 }
-_BUILDERS = {"leader": _LEADER_BUILDERS, "reference": _REFERENCE_BUILDERS}
+_SIGNAL_BUILDERS: dict[str, Callable[[Mapping[str, Any]], Signal]] = {
+    "constant": _REFERENCE_BUILDERS["constant"],
+    "linear": _LEADER_BUILDERS["linear"],
+    "piecewise_linear": lambda p: PiecewiseLinear(_floats(p["times"]), _floats(p["values"])),
+    "piecewise_constant": _REFERENCE_BUILDERS["piecewise_constant"],
+    "sinusoid": _REFERENCE_BUILDERS["sinusoid"],
+}
+_BUILDERS = {"leader": _LEADER_BUILDERS, "reference": _REFERENCE_BUILDERS,
+             "signal": _SIGNAL_BUILDERS}
 
 LEADER_KINDS: tuple[str, ...] = tuple(_LEADER_BUILDERS)
 """Config kinds of a leader position d(t) [m]:
@@ -330,7 +360,8 @@ REFERENCE_KINDS: tuple[str, ...] = tuple(_REFERENCE_BUILDERS)
 * ``piecewise_constant`` {times, values}: values[i] on [times[i], times[i+1]).
 """
 ROLES: tuple[str, ...] = tuple(_BUILDERS)
-"""Signal roles a config can describe: ``leader`` and ``reference``."""
+"""Signal roles a config can describe: ``leader``, ``reference`` and ``signal`` (a user
+model's measured input; its kind ``rate`` is resolved by the config against another signal)."""
 
 
 def from_config(role: str, data: Mapping[str, Any]) -> Signal:

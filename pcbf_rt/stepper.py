@@ -120,13 +120,15 @@ class Trajectory:
 
     def trimmed(self, n: int) -> Trajectory:
         """The first ``n`` samples (views)."""
-        def cut(a: Any) -> Any:
-            return a[:n]
+        return self._map(lambda a: a[:n], self.status[:n])
+
+    def _map(self, cut: Callable[[Any], Any], status: list[str]) -> Trajectory:
+        """The same trajectory with ``cut`` applied to every per-sample array."""
 
         return Trajectory(
             t=cut(self.t), x=cut(self.x), k=cut(self.k), w=cut(self.w), u_ref=cut(self.u_ref),
             u=cut(self.u), kdot=cut(self.kdot), pieces=cut(self.pieces), h=cut(self.h),
-            rho=cut(self.rho), safe=cut(self.safe), status=self.status[:n],
+            rho=cut(self.rho), safe=cut(self.safe), status=status,
             solve_us=cut(self.solve_us), slack=cut(self.slack),
             guard_scale=cut(self.guard_scale), deadline_missed=cut(self.deadline_missed),
             iterations=cut(self.iterations), rounds=cut(self.rounds), reports=cut(self.reports),
@@ -279,3 +281,27 @@ def _final(flt: SafetyFilter, traj: Trajectory, j: int, x: FloatArray, t: float,
     traj.h[j] = float(pieces.min())
     traj.rho[j] = rho
     traj.safe[j] = margin >= -flt.safe_tol
+
+
+def pick(traj: Trajectory, idx: list[int]) -> Trajectory:
+    """The samples ``idx`` of ``traj`` (copies)."""
+    out = traj._map(lambda a: a[idx], [traj.status[i] for i in idx])
+    out.first, out.last_chunk = traj.first, traj.last_chunk
+    return out
+
+
+def concat(parts: list[Trajectory]) -> Trajectory:
+    """Chunks of one run joined back into one trajectory (in order)."""
+    if len(parts) == 1:
+        return parts[0]
+    first = parts[0]
+    fields = ("t", "x", "k", "w", "u_ref", "u", "kdot", "pieces", "h", "rho", "safe", "solve_us",
+              "slack", "guard_scale", "deadline_missed", "iterations", "rounds", "reports")
+    joined = {f: np.concatenate([getattr(p, f) for p in parts]) for f in fields}
+    return Trajectory(
+        **joined, status=[s for p in parts for s in p.status],
+        signals={k: np.concatenate([p.signals[k] for p in parts]) for k in first.signals},
+        state_names=first.state_names, param_names=first.param_names,
+        input_names=first.input_names, measured_names=first.measured_names,
+        piece_names=first.piece_names, rho_names=first.rho_names,
+        report_names=first.report_names, first=first.first, last_chunk=parts[-1].last_chunk)

@@ -30,7 +30,7 @@ import numpy as np
 
 from pcbf_rt.backends.daqp_ import PRIMAL_TOL
 from pcbf_rt.constraints.base import FloatArray
-from pcbf_rt.kstep import GUARD_TOL
+from pcbf_rt.guard import GUARD_TOL
 
 Leader = Callable[[float], float]
 _NINF = -math.inf

@@ -281,6 +281,17 @@ class LmiRows(LmiLayout):
             self._pen_f[row] = 0.0
             s.used += 1
 
+    def matrices(self, i: int) -> tuple[FloatArray, FloatArray]:
+        """(γ_R R + ∂R/∂t, ∂R/∂k) of LMI i at this step, shapes (r, r) and (n_kd, r, r).
+
+        For the exact-SDP reference (:mod:`pcbf_rt.sdp`): Ṙ(k̇) + γ_R R = M0 + Σ_l dR_l k̇_l.
+        """
+        s = self._states[i]
+        cols = slice(s.off, s.off + s.rr)
+        M0 = -self._rhs[cols].reshape(s.r, s.r)
+        dR = self._DR[cols].T.reshape(-1, s.r, s.r)
+        return M0, dR
+
     def lam_min(self) -> float:
         """Smallest eigenvalue over the LMIs' R at this step (after :meth:`fill`)."""
         return min(float(s.eig[0]) for s in self._states)

@@ -1,152 +1,150 @@
-"""The model registry: the names a scenario config may give as ``scenario.model``.
+"""The model registry: what a scenario config's ``scenario.model`` may name.
 
-Each entry says how to build the model's :class:`~pcbf_rt.problem.Problem` from a validated
-config (its ``[model]`` table and its signals), the names and default start of its state and
-parameter, which signals it needs, which true safety limits it declares (counted as
-violations), and which figures draw it. The keys each model accepts are declared with the
-rest of the config schema in :mod:`pcbf_rt.config`.
+A name resolves, in this order, to
 
-Configs name a model; they never contain code (no ``eval``).
+1. a built-in model (:mod:`pcbf_rt.models.builtin`: ``acc``, ``acc_causal``, ``lmi``, …);
+2. a model a Python package registers under the entry point group ``pcbf_rt.models``
+   (``[project.entry-points."pcbf_rt.models"] name = "package.module:attribute"``);
+3. a reference ``package.module:attribute`` to a model in an importable module.
+
+Resolving 2 or 3 *imports that module and runs its code* (never ``eval``): name only code you
+trust. The attribute is a :class:`ModelSpec`, or a function ``f(**model_table) -> Model``
+whose keyword defaults declare the config's ``[model]`` keys (:mod:`pcbf_rt.models.user`).
 """
 
 from __future__ import annotations
 
+import importlib
+import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from importlib import metadata
 from typing import Any
 
-from pcbf_rt.problem import Problem
+from pcbf_rt.errors import ConfigError
+from pcbf_rt.schema import Table
 from pcbf_rt.signals import Signal
-from pcbf_rt.stepper import Trajectory
 
 Params = Mapping[str, Any]
 """The validated ``[model]`` table of a config."""
-Signals = Mapping[str, Signal]
-"""The scenario's signals by role (``leader``, ``reference``)."""
+Signals = Mapping[str, Any]
+"""The scenario's signals by name (a :class:`~pcbf_rt.signals.Signal`, or a mapping of them
+for per-input references)."""
 Limits = Mapping[str, Any]
 """The validated ``[limits]`` table: the true safety limits counted as violations."""
+GROUP = "pcbf_rt.models"
+"""The entry point group packages register models under."""
+_REFERENCE = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_]\w*")
 
 
 @dataclass(frozen=True)
 class ModelSpec:
-    """One registry entry.
+    """How a config becomes a problem, its signals, and what counts as a violation.
 
     Attributes:
         name: Registry name (``scenario.model``).
         summary: One line for ``pcbf-rt list``.
-        state_names: Names of the state coordinates (CSV columns, ``initial.x`` order).
-        param_names: Names of the parameter coordinates (``initial.k`` order).
-        input_names: Names of the inputs.
-        x0: Default start state (the paper's).
-        horizon: The paper's horizon [s].
-        signal_roles: Signals the model uses (``leader``, ``reference``).
-        figure_kind: Which figures :mod:`pcbf_rt.plots` draws: ``"acc"`` (Fig. 3) or
-            ``"lmi"`` (Figs. 4 and 5).
-        build: (model table, signals) → problem.
-        violations: (trajectory, model table, signals, limits table) → samples breaking each
-            true safety limit, by limit name.
+        build: (model table, signals) → a :class:`~pcbf_rt.symbolic.Model` or
+            :class:`~pcbf_rt.problem.Problem`.
+        params: The schema of the ``[model]`` table.
+        signals: The schema of the ``[signals]`` table.
+        limits: The schema of the ``[limits]`` table.
+        violations: (trajectory, model table, signals, limits) → samples breaking each true
+            safety limit; None: the model declares none (unsafe steps still count).
+        reference: (model table, signals) → u_ref as a function of t or (t, x); None: the
+            ``reference`` signal(s).
+        measured: (model table, signals) → the measured inputs w as a function of t; None:
+            the signals named like the measured inputs.
+        recorded: (model table, signals) → extra scenario signals written as CSV columns.
+        check: (model table, signals, horizon) → None, or (key path, value, reason) of a
+            config the model rejects (e.g. a leader that moves backwards).
+        figure: Which figures :mod:`pcbf_rt.plots` draws (``acc``, ``lmi`` or ``generic``).
         input_bounds: Model table → (u_min, u_max) drawn in the figures.
-        max_dt: Model table → the largest dt the model's sampled-data rows are proven for.
+        origin: Where the spec came from (``built-in``, an entry point, a module).
     """
 
     name: str
     summary: str
-    state_names: tuple[str, ...]
-    param_names: tuple[str, ...]
-    input_names: tuple[str, ...]
-    x0: tuple[float, ...]
-    horizon: float
-    signal_roles: tuple[str, ...]
-    figure_kind: str
-    build: Callable[[Params, Signals], Problem]
-    violations: Callable[[Trajectory, Params, Signals, Limits], dict[str, int]]
-    input_bounds: Callable[[Params], tuple[float, float]]
-    max_dt: Callable[[Params], float]
+    build: Callable[[Params, Signals], Any]
+    params: Table
+    signals: Table
+    limits: Table
+    violations: Callable[[Any, Params, Signals, Limits], dict[str, int]] | None = None
+    reference: Callable[[Params, Signals], Callable[..., Any]] | None = None
+    measured: Callable[[Params, Signals], Callable[[float], Any]] | None = None
+    recorded: Callable[[Params, Signals], dict[str, Callable[[float], float]]] | None = None
+    check: Callable[[Params, Signals, float], tuple[str, Any, str] | None] | None = None
+    figure: str = "generic"
+    input_bounds: Callable[[Params], tuple[float, float]] | None = None
+    origin: str = "built-in"
 
 
-# --------------------------------------------------------------------------- adaptive cruise
-def _acc_build(params: Params, signals: Signals) -> Problem:
-    from pcbf_rt.models import acc
+def builtin() -> dict[str, ModelSpec]:
+    """The built-in models by name."""
+    from pcbf_rt.models.builtin import MODELS
 
-    return acc.make_problem(signals["leader"], mu=params["mu"], gamma_h=params["gamma_h"],
-                            gamma_rho=params["gamma_rho"], v_max=params["v_max"],
-                            u_max=params["u_max"])
+    return MODELS
 
 
-def _acc_violations(traj: Trajectory, params: Params, signals: Signals, limits: Limits
-                    ) -> dict[str, int]:
-    from pcbf_rt.models import acc
-
-    def limit(key: str) -> float:
-        value = limits.get(key)
-        return float(params[key] if value is None else value)
-
-    return acc.violations(traj.t, traj.x, traj.u, signals["leader"], v_max=limit("v_max"),
-                          u_max=limit("u_max"), tol=limits["tol"])
-
-
-def _acc_max_dt(params: Params) -> float:
-    from pcbf_rt.models import acc
-
-    return acc.max_dt(params["gamma_h"], params["gamma_rho"])
-
-
-ACC = ModelSpec(
-    name="acc",
-    summary="adaptive cruise control behind a leader d(t) (paper §4.1, Fig. 3)",
-    state_names=("p", "v"), param_names=("p0", "v0"), input_names=("u",),
-    x0=(0.0, 0.0), horizon=15.0, signal_roles=("leader", "reference"), figure_kind="acc",
-    build=_acc_build, violations=_acc_violations,
-    input_bounds=lambda p: (-p["u_max"], p["u_max"]), max_dt=_acc_max_dt)
-
-
-# --------------------------------------------------------------------------- LMI example
-def _lmi_build(params: Params, signals: Signals) -> Problem:
-    from pcbf_rt.models import lmi
-
-    def matrix(value: Any) -> Any:
-        import numpy as np
-
-        return None if value is None else np.array(value, dtype=np.float64)
-
-    return lmi.make_problem(mu=params["mu"], gamma_h=params["gamma_h"],
-                            gamma_R=params["gamma_R"], n_refine=params["n_refine"],
-                            predict=params["predict"],
-                            lqr_Q=matrix(params["lqr_Q"]), lqr_R=matrix(params["lqr_R"]),
-                            b0=params["b0"], sampled=params["sampled"],
-                            rate_limit=params["rate_limit"])
-
-
-def _lmi_violations(traj: Trajectory, params: Params, signals: Signals, limits: Limits
-                    ) -> dict[str, int]:
-    from pcbf_rt.models import lmi
-
-    return lmi.violations(traj.t, traj.x, traj.u, tol=limits["tol"])
-
-
-LMI = ModelSpec(
-    name="lmi",
-    summary="double integrator kept in |x1| ≤ 1 by ellipsoidal PCBF with 3 LMIs (paper §4.2, "
-            "Figs. 4–5)",
-    state_names=("x1", "x2"), param_names=("b", "P11", "P12", "P22", "K1", "K2"),
-    input_names=("u",), x0=(0.0, 0.0), horizon=2.5, signal_roles=("reference",),
-    figure_kind="lmi", build=_lmi_build, violations=_lmi_violations,
-    input_bounds=lambda p: (-1.0, 1.0), max_dt=lambda p: 1.0 / max(p["gamma_h"], p["gamma_R"]))
-
-
-MODELS: dict[str, ModelSpec] = {spec.name: spec for spec in (ACC, LMI)}
-"""All registered models by name."""
+def registered() -> dict[str, metadata.EntryPoint]:
+    """Models registered by installed packages (entry point group ``pcbf_rt.models``)."""
+    return {ep.name: ep for ep in metadata.entry_points(group=GROUP)}
 
 
 def names() -> tuple[str, ...]:
-    """Registered model names."""
-    return tuple(MODELS)
+    """Built-in and registered model names."""
+    return (*builtin(), *[n for n in registered() if n not in builtin()])
+
+
+def _as_spec(obj: Any, name: str, origin: str) -> ModelSpec:
+    if isinstance(obj, ModelSpec):
+        return obj
+    if callable(obj):
+        from pcbf_rt.models.user import spec_of_function
+
+        return spec_of_function(obj, name, origin)
+    raise ConfigError(f"{name!r} ({origin}) is a {type(obj).__name__}, not a ModelSpec or a "
+                      f"function returning a pcbf_rt.Model")
 
 
 def get(name: str) -> ModelSpec:
-    """The registry entry called ``name``.
+    """The model ``name`` refers to (module doc).
 
     Raises:
-        KeyError: If no model has that name.
+        ConfigError: One line: an unknown name (listing the known ones), a module that
+            cannot be imported, a missing attribute, or an attribute that is not a model.
     """
-    return MODELS[name]
+    models = builtin()
+    if name in models:
+        return models[name]
+    eps = registered()
+    if name in eps:
+        origin = f"entry point {eps[name].value}"
+        try:
+            obj = eps[name].load()
+        except Exception as exc:  # a third-party package may raise anything on import
+            raise ConfigError(f"model {name!r} ({origin}) failed to load: "
+                              f"{type(exc).__name__}: {exc}") from None
+        return _as_spec(obj, name, origin)
+    if ":" not in name:
+        raise ConfigError(f"unknown model {name!r}; known: {', '.join(names())}, or "
+                          f"'package.module:function'")
+    if not _REFERENCE.fullmatch(name):
+        raise ConfigError(f"model reference {name!r} must be 'package.module:function'")
+    module, attr = name.split(":")
+    try:
+        mod = importlib.import_module(module)
+    except Exception as exc:  # the module's own code may raise anything
+        raise ConfigError(f"model {name!r}: cannot import {module!r}: "
+                          f"{type(exc).__name__}: {exc}") from None
+    if not hasattr(mod, attr):
+        raise ConfigError(f"model {name!r}: module {module!r} has no attribute {attr!r}")
+    return _as_spec(getattr(mod, attr), name, f"module {module}")
+
+
+def signal_of(signals: Signals, name: str) -> Signal:
+    """The signal called ``name`` (a :class:`~pcbf_rt.signals.Signal`)."""
+    sig = signals[name]
+    if not isinstance(sig, Signal):  # pragma: no cover - the schema guarantees it
+        raise ConfigError(f"signals.{name} is not a signal")
+    return sig
