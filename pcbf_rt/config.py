@@ -194,7 +194,7 @@ def parse(raw: Mapping[str, Any], source: str = "<data>", *, backend: str | None
         return _build(data, copy.deepcopy(data), source, default_name or Path(source).stem)
     except ConfigError as exc:
         msg = str(exc)
-        note = next((f" (from the --{k.split('.')[1].replace('_', '-')} option)"
+        note = next((f" (from the {k.split('.')[1]} override)"
                      for k in overridden if msg.startswith(k + " ")), "")
         raise ConfigError(f"{source}: {msg}{note}") from None
 

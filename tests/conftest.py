@@ -21,7 +21,7 @@ STEP_SIZES = (0.01, 0.001)
 def acc_run(scenario: str, backend: str, dt: float):
     """Closed-loop replay of a published adaptive-cruise scenario (cached per session)."""
     sc = acc.SCENARIOS[scenario]
-    flt = SafetyFilter(acc.make_problem(sc.leader), backend=backend, dt=dt)
+    flt = SafetyFilter(acc.make_model(sc.leader), backend=backend, dt=dt)
     traj = simulate(flt, sc.x0, sc.horizon, lambda t: 1.0)
     return sc, traj
 

@@ -20,7 +20,6 @@ from pcbf_rt.compiler import CompiledQP
 from pcbf_rt.constraints.base import Layout
 from pcbf_rt.constraints.inputs import InputPolytope, InputRows
 from pcbf_rt.models import acc
-from pcbf_rt.stepper import rk4_step
 
 # 1e-5 is the agreement target for every backend. PIQP (interior point) stops short of
 # a bound that u_ref sits on exactly; with the duality-gap check its worst measured gap on
@@ -34,8 +33,7 @@ AGREE = 1e-5
 def test_backend_matches_exact_reference(scenario: str, backend: str, dt: float,
                                          stride: int) -> None:
     sc = acc.SCENARIOS[scenario]
-    problem = acc.make_problem(sc.leader)
-    flt = SafetyFilter(problem, backend=backend, dt=dt)
+    flt = SafetyFilter(acc.make_model(sc.leader), backend=backend, dt=dt)
     x = np.array(sc.x0)
     worst = 0.0
     for i in range(round(sc.horizon / dt)):
@@ -45,7 +43,7 @@ def test_backend_matches_exact_reference(scenario: str, backend: str, dt: float,
             qp = flt.qp
             z = solve_reference_near(qp.P, qp.q, qp.A, qp.lo, qp.hi, flt.backend.z)
             worst = max(worst, abs(float(z[0] - u[0])))
-        x = rk4_step(lambda t, x, u: problem.xdot(x, u), t, x, u, dt)
+        x = flt.predicted_state()
     assert worst <= AGREE, worst
 
 
@@ -54,7 +52,7 @@ def _tiny_qp(lo_u: float, hi_u: float) -> CompiledQP:
     rows = InputRows(InputPolytope(np.array([[1.0], [1.0]]), np.array([lo_u, -np.inf]),
                                    np.array([np.inf, hi_u])))
     qp = CompiledQP(layout, [rows], np.eye(1), 1.0, np.eye(1))
-    qp.set_reference(np.array([0.3]))
+    qp.q[0] = -2.0 * 0.3  # q = −2W·u_ref with u_ref = 0.3
     return qp
 
 
@@ -83,9 +81,8 @@ def test_unknown_backend_lists_the_allowed_names() -> None:
 @pytest.mark.parametrize("name", ["quadprog", "clarabel", "osqp"])
 def test_qpsolvers_backend_matches_daqp(name: str) -> None:
     sc = acc.SCENARIOS["sudden_stop"]
-    problem = acc.make_problem(sc.leader)
-    ref = SafetyFilter(problem, backend="daqp", dt=0.01)
-    gen = SafetyFilter(acc.make_problem(sc.leader), backend=f"qpsolvers:{name}", dt=0.01)
+    ref = SafetyFilter(acc.make_model(sc.leader), backend="daqp", dt=0.01)
+    gen = SafetyFilter(acc.make_model(sc.leader), backend=f"qpsolvers:{name}", dt=0.01)
     x = np.array(sc.x0)
     for i in range(0, 1500):
         t = i * 0.01
@@ -95,7 +92,7 @@ def test_qpsolvers_backend_matches_daqp(name: str) -> None:
             u_gen = gen(x, [1.0], t)
             # clarabel/osqp through qpsolvers run from scratch at default-ish accuracy
             assert abs(u_gen[0] - u_ref[0]) <= 1e-5, (i, u_gen, u_ref)
-        x = rk4_step(lambda t, x, u: problem.xdot(x, u), t, x, u_ref, 0.01)
+        x = ref.predicted_state()
 
 
 def test_daqp_inexact_optimum_is_accepted_through_the_row_check() -> None:

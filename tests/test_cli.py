@@ -33,16 +33,17 @@ from pcbf_rt.models import acc, lmi
 SCRIPT = shutil.which("pcbf-rt", path=str(Path(sys.executable).parent)) or shutil.which(
     "pcbf-rt")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-ACC_COLUMNS = ["t", "p", "v", "p0", "v0", "u_ref", "u", "h0", "h1", "h2", "h", "rho1", "rho2",
-               "rho3", "status", "solve_us"]
+ACC_COLUMNS = ["t", "p", "v", "p0", "v0", "d", "u_ref", "u", "h0", "h1", "h2", "h", "rho1",
+               "rho2", "rho3", "safe", "status", "solve_us"]
 LMI_COLUMNS = ["t", "x1", "x2", "b", "P11", "P12", "P22", "K1", "K2", "u_ref", "u", "h",
                *[f"R{i}.{c}" for i in (1, 2, 3)
                  for c in ("eig0", "eig1", "lambda_min_exact", "rounds")],
-               "status", "solve_us"]
+               "safe", "status", "solve_us"]
 SUMMARY_FIELDS = {"scenario", "description", "config", "model", "backend", "dt", "horizon",
-                  "steps", "min_h", "min_pieces", "min_rho", "violations", "status_counts",
-                  "max_slack", "guard_backtracks", "deadline_misses", "solve_us", "final",
-                  "versions", "wall_s"}
+                  "steps", "min_h", "min_pieces", "min_rho", "violations", "unsafe_steps",
+                  "unsafe_samples", "status_counts", "max_slack", "guard_backtracks",
+                  "sample_exact_rounds", "deadline_misses", "solve_us", "final", "versions",
+                  "wall_s"}
 
 
 # Fresh interpreters: cache bytecode outside the repository so that the many short CLI
@@ -122,8 +123,9 @@ def test_summary_agrees_with_the_python_api(replayed, path: Path) -> None:
     assert summary["dt"] == scenario.dt
     assert summary["backend"] == scenario.backend
     assert summary["final"]["t"] == pytest.approx(scenario.horizon)
-    assert list(summary["final"]["state"]) == list(scenario.model.state_names)
-    assert list(summary["final"]["parameter"]) == list(scenario.model.param_names)
+    assert list(summary["final"]["state"]) == list(scenario.layout.state_names)
+    assert list(summary["final"]["parameter"]) == list(scenario.layout.param_names)
+    assert summary["unsafe_steps"] == summary["unsafe_samples"] == 0
     for pkg in ("pcbf_rt", "daqp", "osqp", "proxsuite", "piqp", "qpsolvers"):
         assert summary["versions"][pkg]
     us = summary["solve_us"]
@@ -143,13 +145,21 @@ def _paper_run(name: str):
     gains = data["model"]
     dt = data["scenario"]["dt"]
     if name == "lmi_double_integrator":
-        flt = SafetyFilter(lmi.make_problem(**gains), "daqp", dt)
-        traj = simulate(flt, lmi.X0, lmi.HORIZON, lmi.reference())
+        flt = SafetyFilter(lmi.make_model(**gains), "daqp", dt)
+        traj = simulate(flt, lmi.X0, lmi.HORIZON, lmi.reference().value)
         return traj, lmi.violations(traj.t, traj.x, traj.u)
     sc = acc.SCENARIOS[name.removeprefix("acc_")]
-    traj = simulate(SafetyFilter(acc.make_problem(sc.leader, **gains), "daqp", dt), sc.x0,
+    traj = simulate(SafetyFilter(acc.make_model(sc.leader, **gains), "daqp", dt), sc.x0,
                     sc.horizon, lambda t: 1.0)
     return traj, acc.violations(traj.t, traj.x, traj.u, sc.leader)
+
+
+def _min_rho(traj) -> dict[str, float]:
+    out = {n: float(traj.rho[:, i].min()) for i, n in enumerate(traj.rho_names)}
+    for j, n in enumerate(traj.report_names):
+        if n.endswith(".eig0"):
+            out[n[:-5]] = float(np.nanmin(traj.reports[:, j]))
+    return out
 
 
 @pytest.mark.parametrize("name", ["acc_stopped_leader", "acc_constant_speed_leader",
@@ -160,7 +170,7 @@ def test_paper_configs_reproduce_the_model_api_run(replayed, name: str) -> None:
     traj, violations = _paper_run(name)
     assert summary["violations"] == violations
     assert summary["min_h"] == pytest.approx(float(np.nanmin(traj.h)), abs=1e-9)
-    assert summary["min_rho"] == pytest.approx(outputs.min_rho(traj), abs=1e-9)
+    assert summary["min_rho"] == pytest.approx(_min_rho(traj), abs=1e-9)
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
@@ -216,8 +226,7 @@ def test_violations_exit_1_and_are_reported(tmp_path: Path) -> None:
     assert run.out == ""
     lines = run.err.splitlines()
     assert len(lines) == 1
-    assert lines[0].startswith(f"pcbf-rt: {cfg}: strict_limit: safety limits violated: "
-                               f"v<=vmax (")
+    assert lines[0].startswith(f"pcbf-rt: {cfg}: strict_limit: safety lost: v<=vmax (")
     summary = json.loads((tmp_path / "out" / "strict_limit" / "summary.json").read_text())
     traj = config.load(cfg).run()
     expected = int(np.sum(traj.x[:, 1] > 1.0 + 1e-9))
@@ -249,7 +258,8 @@ def test_run_failure_exits_1_with_one_line(tmp_path: Path) -> None:
 SOLO = ("toml_syntax", "missing_dt", "typo_model_key", "type_dt_string", "unknown_model",
         "unknown_backend", "unknown_leader_kind", "dt_zero", "horizon_zero",
         "dt_above_model_step", "x_wrong_dimension", "knots_length_mismatch", "start_h_negative",
-        "start_rho_negative", "lmi_start_lmi_negative", "leader_backwards_knots")
+        "start_rho_negative", "lmi_start_lmi_negative", "leader_backwards_knots",
+        "model_reference_no_module", "steps_too_many", "steps_tiny_dt")
 
 
 @pytest.fixture(scope="module")
@@ -313,7 +323,7 @@ def test_bad_config_is_one_line_naming_file_key_value_and_allowed(bad_runs, case
     (["replay", "acc_sudden_stop", "--dt", "nan"], "--dt = nan: must be a finite number"),
     (["replay", "acc_sudden_stop", "--dt", "abc"], "argument --dt: invalid float value: 'abc'"),
     (["replay", "acc_sudden_stop", "--dt", "0.5"],
-     "scenario.dt = 0.5: must be ≤ 0.2 s for the acc model's sampled-data rows"),
+     "scenario.dt = 0.5: must be ≤ 0.2 s for the acc model's sample-exact rows"),
     (["replay", "acc_sudden_stop", "--backend", "nope"],
      'filter.backend = "nope": unknown backend'),
     (["replay", "no_such_config.toml"], "no_such_config.toml: no such config file"),
@@ -416,7 +426,52 @@ def test_help_and_version() -> None:
     run = cli("--help")
     assert run.code == 0 and "replay" in run.out and "check" in run.out
     run = cli("replay", "--help")
-    for option in ("--backend", "--dt", "--out", "--no-plot", "--quiet"):
+    for option in ("--backend", "--dt", "--out", "--no-plot", "--max-steps", "--quiet"):
         assert option in run.out
     run = cli("--version", script=True)
     assert run.code == 0 and run.out.startswith("pcbf-rt 0.")
+
+
+# ------------------------------------------------------------------ long runs and step limits
+def test_check_refuses_a_run_over_the_step_limit_until_it_is_raised(tmp_path: Path) -> None:
+    run = cli("check", "acc_sudden_stop", "--max-steps", "1000")
+    assert run.code == 2 and len(run.err.splitlines()) == 1
+    assert "with dt = 0.01 s this is 1,500 steps, more than scenario.max_steps = 1,000" in run.err
+    assert cli("check", "acc_sudden_stop", "--max-steps", "1500").code == 0
+    run = cli("replay", "acc_sudden_stop", "--max-steps", "0", "--out", str(tmp_path))
+    assert run.code == 2 and "scenario.max_steps = 0: must be ≥ 1" in run.err
+
+
+def test_a_long_replay_streams_in_chunks_and_writes_what_a_whole_one_does(
+        tmp_path: Path, monkeypatch) -> None:
+    """With chunks of 100 samples the CSV and summary equal those of one in-memory run, and
+    no chunk the writer ever held was larger (the trajectory never lived in memory whole)."""
+    from pcbf_rt import cli as cli_module
+
+    sizes: list[int] = []
+    real_write = outputs.CsvStream.write
+
+    def spy(self, traj):
+        sizes.append(len(traj.t))
+        real_write(self, traj)
+
+    monkeypatch.setattr(outputs.CsvStream, "write", spy)
+    assert cli_module.main(["replay", "acc_sudden_stop", "--no-plot", "--quiet", "--out",
+                            str(tmp_path / "whole")]) == 0
+    assert sizes == [1501]
+    sizes.clear()
+    monkeypatch.setattr(cli_module, "IN_MEMORY_STEPS", 100)
+    assert cli_module.main(["replay", "acc_sudden_stop", "--no-plot", "--quiet", "--out",
+                            str(tmp_path / "chunked")]) == 0
+    assert max(sizes) == 100 and sum(sizes) == 1501
+    whole, chunked = (tmp_path / d / "acc_sudden_stop" for d in ("whole", "chunked"))
+
+    def rows(folder: Path) -> list[list[str]]:  # every column but the timing
+        with (folder / "trajectory.csv").open(newline="") as fh:
+            return [r[:-1] for r in csv.reader(fh)]
+
+    assert rows(whole) == rows(chunked)
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (whole, chunked))
+    for s in (a, b):
+        s.pop("wall_s"), s.pop("solve_us")
+    assert a == b

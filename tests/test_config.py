@@ -14,9 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pcbf_rt import config
+from pcbf_rt import config, config_schema
 from pcbf_rt.errors import ConfigError
 from pcbf_rt.models import acc, lmi, registry
+from pcbf_rt.models.builtin import MODELS
 from pcbf_rt.record import InfeasiblePolicy
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -85,7 +86,22 @@ BAD_CONFIGS = [
     Bad("type_list_number", SS, ((r"^value = .*", "value = [1.0]"),),
         ("signals.reference.value = [1.0]", "expected a number")),
     Bad("unknown_model", SS, ((r'^model = "acc"', 'model = "acc2"'),),
-        ('scenario.model = "acc2"', "unknown model", 'did you mean "acc"?', "allowed: acc, lmi")),
+        ('scenario.model = "acc2"', "unknown model", 'did you mean "acc"?',
+         "known: acc, acc_causal, lmi")),
+    Bad("model_reference_no_module", SS, ((r'^model = "acc"', 'model = "no_such_pkg.mod:make"'),),
+        ('scenario.model = "no_such_pkg.mod:make"', "cannot import 'no_such_pkg.mod'",
+         "ModuleNotFoundError")),
+    Bad("model_reference_no_function", SS, ((r'^model = "acc"', 'model = "math:no_such"'),),
+        ('scenario.model = "math:no_such"', "module 'math' has no attribute 'no_such'")),
+    Bad("model_reference_malformed", SS, ((r'^model = "acc"', 'model = "a b:c"'),),
+        ('scenario.model = "a b:c"', "must be 'package.module:function'")),
+    Bad("model_reference_not_a_model", SS, ((r'^model = "acc"', 'model = "math:pi"'),),
+        ('scenario.model = "math:pi"', "not a ModelSpec or a function")),
+    Bad("steps_too_many", SS, ((r"^horizon = .*", "horizon = 1e9"),),
+        ("scenario.horizon = 1000000000.0", "100,000,000,000 steps",
+         "more than scenario.max_steps = 10,000,000", "raise scenario.max_steps")),
+    Bad("steps_tiny_dt", SS, ((r"^dt = .*", "dt = 1e-300"),),
+        ("scenario.horizon = 15.0", "steps, more than scenario.max_steps")),
     Bad("unknown_backend", SS, ((r'^backend = .*', 'backend = "gurobi"'),),
         ('filter.backend = "gurobi"', "unknown backend", "daqp, osqp, proxsuite, piqp")),
     Bad("unknown_qpsolvers_solver", SS, ((r'^backend = .*', 'backend = "qpsolvers:nosuch"'),),
@@ -212,8 +228,8 @@ def test_minimal_acc_config_gets_the_paper_defaults() -> None:
     assert s.backend == "daqp"
     assert s.k0 == (-0.25, 1.0)
     assert dict(s.params) == {"mu": 0.1, "gamma_h": 5.0, "gamma_rho": 1.0, "v_max": 4.0,
-                              "u_max": 1.0, "fused": True}
-    assert s.reference(3.0) == 1.0
+                              "u_max": 1.0}
+    assert s.reference()(3.0) == 1.0
     assert s.data["filter"]["solver"] == {"eps": 1e-9, "max_iter": 4000, "time_limit": 0.0}
     assert s.data["filter"]["infeasible"] == "slack"
 
@@ -221,34 +237,33 @@ def test_minimal_acc_config_gets_the_paper_defaults() -> None:
 def test_minimal_lmi_config_gets_lqr_start_and_paper_reference() -> None:
     s = config.parse({"scenario": {"model": "lmi", "horizon": 2.5, "dt": 0.01},
                       "initial": {"x": [0.0, 0.0]}}, default_name="m")
-    np.testing.assert_allclose(s.k0, lmi.make_problem().k0)
+    np.testing.assert_allclose(s.k0, lmi.make_model().k0)
     for t in (0.0, 0.3, 1.1):
-        assert s.reference(t) == pytest.approx(lmi.reference().value(t))
+        assert s.reference()(t) == pytest.approx(lmi.reference().value(t))
 
 
-@pytest.mark.parametrize("model", [acc.make_problem, lmi.make_problem],
-                         ids=["acc", "lmi"])
-def test_model_table_defaults_match_make_problem(model) -> None:
-    name = "acc" if model is acc.make_problem else "lmi"
-    table = config.MODEL_TABLES[name]
-    sig = inspect.signature(model).parameters
+@pytest.mark.parametrize(("name", "make", "own"), [("acc", acc.make_model, {"a_max"}),
+                                                    ("acc_causal", acc.make_model, set()),
+                                                    ("lmi", lmi.make_model, set())])
+def test_model_table_defaults_match_make_model(name: str, make, own: set[str]) -> None:
+    """Every builder option is a config key of its model, with the builder's default."""
+    table = MODELS[name].params
+    sig = inspect.signature(make).parameters
     for key in table.keys:
         assert key.name in sig, key.name
         assert key.default == sig[key.name].default, key.name
     keywords = {n for n, p in sig.items() if p.kind is p.KEYWORD_ONLY and n != "k0"}
-    assert keywords == {k.name for k in table.keys}, "every make_problem option is a config key"
+    assert keywords - own == {k.name for k in table.keys}, "every option is a config key"
 
 
-def test_registry_matches_schema_and_models() -> None:
-    assert set(registry.names()) == set(config.MODEL_TABLES) == set(config.SIGNAL_TABLES)
+def test_registry_names_and_shipped_models() -> None:
+    assert set(registry.names()) == set(MODELS) == {"acc", "acc_causal", "lmi"}
     for path in SHIPPED:
         s = config.load(path)
-        p = s.problem
-        assert p.state_names == s.model.state_names
-        assert p.param_names == s.model.param_names
-        assert p.input_names == s.model.input_names
-    assert registry.LMI.param_names == lmi.PARAM_NAMES
-    assert registry.LMI.x0 == lmi.X0 and registry.LMI.horizon == lmi.HORIZON
+        assert s.layout.state_names and s.layout.param_names
+        assert s.model.name in MODELS
+    s = config.load(CONFIGS / "lmi_double_integrator.toml")
+    assert s.layout.param_names == lmi.PARAM_NAMES
 
 
 def test_overrides_revalidate_and_name_the_override() -> None:
@@ -282,7 +297,7 @@ def test_scenario_run_matches_the_model_api() -> None:
     from pcbf_rt import SafetyFilter, simulate
 
     sc = acc.SCENARIOS["constant_speed_leader"]
-    ref = simulate(SafetyFilter(acc.make_problem(sc.leader), "daqp", 0.05), sc.x0, sc.horizon,
+    ref = simulate(SafetyFilter(acc.make_model(sc.leader), "daqp", 0.05), sc.x0, sc.horizon,
                    lambda t: 1.0)
     np.testing.assert_allclose(traj.x, ref.x, atol=1e-12)
     np.testing.assert_allclose(traj.rho, ref.rho, atol=1e-12)
@@ -310,20 +325,21 @@ def test_every_config_key_is_documented() -> None:
     for model, rows in config.reference_rows().items():
         for key, _type, _default, _doc in rows:
             assert f"`{key}`" in doc, f"{model}: {key} missing from docs/cli.md"
-    for kind_table in (config.LEADER.variants, config.REFERENCE.variants):
+    for kind_table in (config_schema.LEADER.variants, config_schema.REFERENCE.variants,
+                       config_schema.SIGNAL.variants):
         for kind, table in kind_table.items():
             assert f'`"{kind}"`' in doc, kind
             for key in table.keys:
                 assert f"`{key.name}`" in doc, (kind, key.name)
 
 
-@pytest.mark.parametrize("model", sorted(config.MODEL_TABLES))
+@pytest.mark.parametrize("model", sorted(MODELS))
 def test_documented_model_defaults_are_current(model: str) -> None:
     doc = (ROOT / "docs" / "cli.md").read_text(encoding="utf-8")
     section = doc.split(f"### Model `{model}`", 1)[1].split("\n### ", 1)[0]
     rows = {line.split("|")[1].strip(): line.split("|")[3].strip()
             for line in section.splitlines() if line.startswith("| `model.")}
-    for key in config.MODEL_TABLES[model].keys:
+    for key in MODELS[model].params.keys:
         default = rows[f"`model.{key.name}`"]
         if isinstance(key.default, bool):
             assert default == f"`{str(key.default).lower()}`", key.name

@@ -14,6 +14,7 @@ whose keyword defaults declare the config's ``[model]`` keys (:mod:`pcbf_rt.mode
 
 from __future__ import annotations
 
+import difflib
 import importlib
 import re
 from collections.abc import Callable, Mapping
@@ -127,7 +128,9 @@ def get(name: str) -> ModelSpec:
                               f"{type(exc).__name__}: {exc}") from None
         return _as_spec(obj, name, origin)
     if ":" not in name:
-        raise ConfigError(f"unknown model {name!r}; known: {', '.join(names())}, or "
+        close = difflib.get_close_matches(name, names(), n=1)
+        hint = f'did you mean "{close[0]}"? ' if close else ""
+        raise ConfigError(f"unknown model; {hint}known: {', '.join(names())}, or "
                           f"'package.module:function'")
     if not _REFERENCE.fullmatch(name):
         raise ConfigError(f"model reference {name!r} must be 'package.module:function'")
