@@ -10,8 +10,14 @@ import pytest
 
 from pcbf_rt.backends import daqp_c
 from pcbf_rt.backends.daqp_ import DaqpBackend
-from pcbf_rt.bench.scenarios import all_scenarios
 from pcbf_rt.filter import SafetyFilter
+from pcbf_rt.models import acc, lmi
+
+SCENARIOS = {
+    "acc_sudden_stop": (lambda: acc.make_model(acc.SCENARIOS["sudden_stop"].leader), 0.01, 1500,
+                        lambda t: 1.0),
+    "lmi_double_integrator": (lmi.make_model, 0.005, 500, lmi.reference().value),
+}
 
 
 def test_direct_path_is_available_for_the_installed_daqp() -> None:
@@ -20,22 +26,22 @@ def test_direct_path_is_available_for_the_installed_daqp() -> None:
         f"daqp {version('daqp')} has no mirrored layout; check csrc/include/types.h of that "
         f"version and extend daqp_c.SUPPORTED")
     assert daqp_c.available()
-    flt = SafetyFilter(all_scenarios()["acc_stopped_leader"].problem(), dt=0.01)
+    flt = SafetyFilter(acc.make_model(acc.SCENARIOS["stopped_leader"].leader), dt=0.01)
     assert isinstance(flt.backend, DaqpBackend) and flt.backend.direct
 
 
 def _replay(name: str, direct: bool) -> tuple[np.ndarray, np.ndarray, list[int]]:
-    sc = all_scenarios()[name]
-    flt = SafetyFilter(sc.problem(), backend=DaqpBackend(direct=direct), dt=sc.dt)
+    make, dt, steps, ref = SCENARIOS[name]
+    flt = SafetyFilter(make(), backend=DaqpBackend(direct=direct), dt=dt)
     assert flt.backend.direct is direct
     x = np.zeros(2)
     us, ks, its = [], [], []
-    for i, r in enumerate(sc.references()):
-        u = flt(x, r, i * sc.dt)
+    for i in range(steps):
+        u = flt(x, ref(i * dt), i * dt)
         us.append(u.copy())
         ks.append(flt.k)
         its.append(flt.last.iterations if flt.last else -1)
-        x = sc.plant(x, float(u[0]))
+        x = flt.predicted_state()
     return np.array(us), np.array(ks), its
 
 

@@ -1,8 +1,13 @@
-"""SafetyFilter: the step record, bad inputs, user-function failures, policies, guard, reset."""
+"""SafetyFilter: the step record, bad inputs, user-function failures, policies, reset.
+
+The sample-exact rows and the guard have their own files (test_sampled.py, test_guard.py).
+"""
 
 from __future__ import annotations
 
+import itertools
 import math
+import re
 
 import numpy as np
 import pytest
@@ -19,27 +24,25 @@ from pcbf_rt import (
     ScalarParamConstraint,
     SmoothPiece,
     StepStatus,
-    simulate,
+    UnsafeError,
 )
 from pcbf_rt.backends import QpStatus
 from pcbf_rt.backends.base import Backend, make_backend
-from pcbf_rt.filter import GUARD_TOL
-from pcbf_rt.models import acc
-from pcbf_rt.stepper import rk4_step
+from pcbf_rt.models import acc, lmi
+from pcbf_rt.record import StepRecord
 
 
 def _acc_filter(backend: str = "daqp") -> SafetyFilter:
-    return SafetyFilter(acc.make_problem(acc.SCENARIOS["sudden_stop"].leader), backend=backend,
+    return SafetyFilter(acc.make_model(acc.SCENARIOS["sudden_stop"].leader), backend=backend,
                         dt=0.01)
 
 
 def _drive(flt: SafetyFilter, x: np.ndarray, start: int, steps: int) -> tuple[np.ndarray, list]:
     out = []
     for i in range(start, start + steps):
-        t = i * 0.01
-        u = flt(x, [1.0], t)
+        u = flt(x, [1.0], i * 0.01)
         out.append((u.copy(), flt.last.iterations, flt.last.k.copy()))
-        x = rk4_step(lambda t, x, u: flt.problem.xdot(x, u), t, x, u, 0.01)
+        x = flt.predicted_state()
     return x, out
 
 
@@ -47,8 +50,9 @@ def test_step_record_contents() -> None:
     flt = _acc_filter()
     u = flt([0.0, 0.0], [1.0], 0.0)
     rec = flt.last
-    assert rec is not None and np.array_equal(rec.u, u)
-    assert rec.status is StepStatus.OPTIMAL and rec.qp_status is QpStatus.SOLVED
+    assert rec is not None and np.array_equal(rec.u, u) and np.shares_memory(u, rec.data)
+    assert type(rec) is StepRecord and rec == StepRecord(**rec._asdict())
+    assert rec.status is StepStatus.OPTIMAL and rec.qp_status is QpStatus.SOLVED and rec.safe
     assert rec.pieces.shape == (3,) and rec.rho.shape == (3,)
     assert rec.h == pytest.approx(min(0.25, 0.0, 0.25))
     assert list(rec.imposed) == [True, True, True]  # h1 = 0 is the smallest piece at t = 0
@@ -56,9 +60,46 @@ def test_step_record_contents() -> None:
     assert rec.rho.tolist() == [1.75, 1.0, 3.0]
     assert rec.kdot.shape == (2,) and rec.iterations >= 1 and rec.solves == 1
     assert rec.solve_time > 0.0 and rec.guard_scale == 1.0 and rec.slack == 0.0
-    k_next = np.empty(2)
-    flt.problem.space.retract(rec.k, 0.01 * rec.kdot, k_next)
-    assert np.array_equal(flt.k, rec.k_next) and np.allclose(k_next, rec.k_next)
+    assert rec.x.tolist() == [0.0, 0.0] and rec.u_ref.tolist() == [1.0] and rec.w.size == 0
+    # the model's retraction (p0 + ξa − ½ξb², v0 + ξb) with ξ = dt·k̇
+    a, b = 0.01 * rec.kdot
+    assert rec.k_next.tolist() == [-0.25 + a - 0.5 * b * b, 1.0 + b]
+    assert np.array_equal(flt.k, rec.k_next)
+
+
+def test_records_are_snapshots_not_live_views() -> None:
+    flt = SafetyFilter(acc.make_model(acc.SCENARIOS["stopped_leader"].leader), dt=0.01)
+    x = np.array([0.0, 0.0])
+    records, copies = [], []
+    for i in range(50):
+        flt(x, np.array([1.0]), i * 0.01)
+        rec = flt.last
+        records.append(rec)
+        copies.append((rec.u.copy(), rec.k.copy(), rec.k_next.copy(), rec.kdot.copy(),
+                       rec.pieces.copy(), rec.rho.copy()))
+        x = flt.predicted_state()
+    for rec, (u, k, k_next, kdot, pieces, rho) in zip(records, copies, strict=True):
+        assert np.array_equal(rec.u, u) and np.array_equal(rec.k, k)
+        assert np.array_equal(rec.k_next, k_next) and np.array_equal(rec.kdot, kdot)
+        assert np.array_equal(rec.pieces, pieces) and np.array_equal(rec.rho, rho)
+    for a, b in itertools.pairwise(records):
+        assert np.array_equal(a.k_next, b.k)  # k advances through the snapshots
+    assert records[0].imposed.dtype == bool
+
+
+def test_inputs_of_every_accepted_form_give_the_same_step() -> None:
+    leader = acc.SCENARIOS["stopped_leader"].leader
+    forms = [(np.array([1.0, 0.5]), np.array([0.3]), 0.0),      # the inline fast path
+             ([1.0, 0.5], [0.3], 0),                              # lists, int time
+             (np.array([1.0, 0.5], dtype=np.float32), 0.3, np.float64(0.0)),
+             ((1.0, 0.5), np.array(0.3), 0.0)]                    # tuple and 0-d
+    outs = []
+    for x, u, t in forms:
+        flt = SafetyFilter(acc.make_model(leader), dt=0.01)
+        outs.append((flt(x, u, t).copy(), flt.k))
+    assert float(np.float32(0.5)) == 0.5  # the float32 form is exact here: the same call
+    for u, k in outs[1:]:
+        assert np.array_equal(u, outs[0][0]) and np.array_equal(k, outs[0][1])
 
 
 BAD_CALLS = [
@@ -70,8 +111,10 @@ BAD_CALLS = [
     ("u_ref", lambda flt, x, t: flt(x, [-np.inf], t)),
     ("u_ref", lambda flt, x, t: flt(x, [1.0, 2.0], t)),
     ("t", lambda flt, x, t: flt(x, [1.0], math.nan)),
+    ("t", lambda flt, x, t: flt(x, [1.0], math.inf)),
     ("t", lambda flt, x, t: flt(x, [1.0], t - 0.5)),
     ("t", lambda flt, x, t: flt(x, [1.0], "now")),
+    ("w", lambda flt, x, t: flt(x, [1.0], t, [1.0])),
 ]
 
 
@@ -92,6 +135,36 @@ def test_bad_input_raises_and_leaves_state_unchanged(backend: str, argument: str
     _, outb = _drive(b, xb, 300, 100)
     for (ua, ia, ka), (ub, ib, kb) in zip(outa, outb, strict=True):
         assert np.array_equal(ua, ub) and ia == ib and np.array_equal(ka, kb)
+
+
+@pytest.mark.parametrize(("w", "expect"), [
+    (None, "required: the measured inputs (d, d_dot)"),
+    ([20.0], "must have shape (2,)"),
+    ([20.0, math.nan], "must be finite"),
+    ([20.0, -0.5], "d_dot = -0.5 is outside its declared bounds [0, inf]"),
+])
+def test_bad_measured_inputs_are_named_and_leave_state_unchanged(w, expect: str) -> None:
+    flt = SafetyFilter(acc.make_model(None), dt=0.01)
+    flt(np.zeros(2), 1.0, 0.0, [20.0, 0.0])
+    k, last = flt.k, flt.last
+    with pytest.raises(InputError, match=re.escape(expect)) as err:
+        flt(np.zeros(2), 1.0, 0.01, w)
+    assert err.value.argument == "w"
+    assert np.array_equal(flt.k, k) and flt.last is last
+
+
+def test_a_finite_state_whose_sum_overflows_is_accepted() -> None:
+    """The inline check sums the entries; an overflowing sum is re-checked entry by entry."""
+    piece = SmoothPiece("level", value=lambda x, k, t: 1.0 + k[0],
+                        grad_x=lambda x, k, t: np.zeros(2),
+                        grad_k=lambda x, k, t: np.array([1.0]))
+    flt = SafetyFilter(Problem(f=lambda x: np.zeros(2), g=lambda x: np.eye(2), n_x=2,
+                               inputs=InputPolytope.box([-1.0, -1.0], [1.0, 1.0]),
+                               params=1, barrier=[piece], k0=[0.0]), dt=0.01)
+    big = np.array([1.7e308, 1.7e308])
+    assert not math.isfinite(sum(big.tolist()))
+    flt(big, np.array([0.0, 0.0]), 0.0)  # must not raise: every entry is finite
+    assert flt.last is not None
 
 
 def _scalar_problem(value, grad_x=None, grad_k=None, *, alpha: float = 1.0) -> Problem:
@@ -129,20 +202,16 @@ class Faulty:
 def test_user_function_failure_names_the_constraint(fault: str, which: str) -> None:
     good_value = lambda x, k, t: k[0] - x[0]  # noqa: E731
     good_grad = lambda x, k, t: np.array([-1.0])  # noqa: E731
-    faulty = Faulty(good_value if which == "value" else good_grad, {4}, fault)
-    if which == "value":
-        problem = _scalar_problem(faulty)
-    else:
-        if fault == "nan":
-            faulty.good = good_grad
-            faulty.fault = "nan"
-        problem = _scalar_problem(good_value, grad_x=faulty)
+    faulty = Faulty(good_value if which == "value" else good_grad, set(), fault)
+    problem = (_scalar_problem(faulty) if which == "value"
+               else _scalar_problem(good_value, grad_x=faulty))
     flt = SafetyFilter(problem, dt=0.01)
     ref = SafetyFilter(_scalar_problem(good_value), dt=0.01)
     x = np.array([0.0])
     for i in range(3):
         flt(x, [1.0], i * 0.01)
         ref(x, [1.0], i * 0.01)
+    faulty.bad_calls = {faulty.calls + 1}  # the first call of the next step
     k_before = flt.k
     with pytest.raises(ModelError) as err:
         flt(x, [1.0], 0.03)
@@ -161,62 +230,51 @@ def test_dynamics_failure_is_named() -> None:
 
 
 def test_infeasible_step_raise_policy_keeps_state() -> None:
-    # x = 2 is outside D_h = {x ≤ k} with k ≤ 2 pinned: with α = 10 the row needs u ≤ −10.
+    # x = 0.5 inside D_h = {x ≤ k}, k = 0.5 pinned by k ≤ 0.5 (ρ = 0): with α = 10 and u_ref
+    # = 1 the QP is feasible; the solver is starved so that it fails.
+    from pcbf_rt import SolverOptions
+
     problem = _scalar_problem(lambda x, k, t: k[0] - x[0], alpha=10.0)
-    flt = SafetyFilter(problem, dt=0.01, infeasible="raise", k0=[2.0])
+    flt = SafetyFilter(problem, "osqp", dt=0.01, infeasible="raise",
+                       solver_options=SolverOptions(max_iter=1))
     with pytest.raises(InfeasibleError, match="not solved"):
-        flt([3.0], [1.0], 0.0)
-    assert np.array_equal(flt.k, [2.0]) and flt.last is None
+        flt([0.5], [1.0], 0.0)
+    assert np.array_equal(flt.k, [1.0]) and flt.last is None
 
 
-def test_infeasible_step_slack_policy_reports_the_relaxation() -> None:
+def test_a_start_outside_the_safe_set_is_reported_on_the_first_call() -> None:
+    """x = 3 with k = 2 pinned: h = −1. The record says so (status ``unsafe``, never
+    ``optimal``); the relaxation still brakes as hard as it can; ``raise`` raises there."""
     problem = _scalar_problem(lambda x, k, t: k[0] - x[0], alpha=10.0)
     flt = SafetyFilter(problem, dt=0.01, k0=[2.0])
     u = flt([3.0], [1.0], 0.0)
     rec = flt.last
-    assert rec.status is StepStatus.RELAXED and rec.qp_status is not QpStatus.SOLVED
+    assert rec.status is StepStatus.UNSAFE and not rec.safe
+    assert rec.qp_status is not QpStatus.SOLVED  # infeasible: the slack QP was used
     assert u[0] == pytest.approx(-1.0, abs=1e-7)  # the best it can do: brake fully
-    # the barrier row −u + k̇ ≥ 10 with u ≥ −1 and k̇ ≤ ρ-row bound 0: slack ≈ 9
+    # the barrier row −u + k̇ ≥ 10 with u ≥ −1 and k̇ ≤ 0 (ρ row at ρ = 0): slack ≈ 9
     assert rec.slack == pytest.approx(9.0, abs=1e-5)
-    # the parameter constraint k ≤ 2 still holds, to the guard's tolerance: DAQP may miss
-    # the ρ row by its primal tolerance 1e-8 (measured k⁺ − 2 = 8.4e-11 = dt·8.4e-9)
-    assert flt.guard_tol == pytest.approx(1e-12 + 1e-8)
-    assert rec.k_next[0] - 2.0 <= flt.guard_tol
+    assert rec.k_next[0] - 2.0 <= flt.guard_tol  # k ≤ 2 still holds, to the guard's τ
+    strict = SafetyFilter(problem, dt=0.01, k0=[2.0], infeasible="raise")
+    with pytest.raises(UnsafeError, match=r"outside the safe set: wall = -1, .*safe_tol"):
+        strict([3.0], [1.0], 0.0)
+    assert strict.last is None and np.array_equal(strict.k, [2.0])
 
 
-def test_unknown_policy_lists_allowed() -> None:
+def test_unknown_policy_dt_and_gains_are_checked_at_compile_time() -> None:
+    model = acc.make_model(acc.SCENARIOS["sudden_stop"].leader)
     with pytest.raises(ProblemError, match="allowed: slack, hold, raise"):
-        _acc_filter().__class__(acc.make_problem(acc.SCENARIOS["sudden_stop"].leader),
-                                infeasible="ignore")
+        SafetyFilter(model, infeasible="ignore")
     with pytest.raises(ProblemError, match="dt"):
-        SafetyFilter(acc.make_problem(acc.SCENARIOS["sudden_stop"].leader), dt=0.0)
-
-
-def _guard_problem() -> Problem:
-    # ẋ = u, h = k − x (x must stay below k), ρ = 1 − k² (k ≤ 1), u_ref pushes x up.
-    piece = SmoothPiece("below", value=lambda x, k, t: k[0] - x[0],
-                        grad_x=lambda x, k, t: np.array([-1.0]),
-                        grad_k=lambda x, k, t: np.array([1.0]))
-    rho = ScalarParamConstraint("k_le_1", value=lambda k, t: 1.0 - k[0] ** 2,
-                                grad_k=lambda k, t: np.array([-2.0 * k[0]]))
-    return Problem(f=lambda x: np.zeros(1), g=lambda x: np.ones((1, 1)), n_x=1,
-                   inputs=InputPolytope.box(-1.0, 1.0), params=1, barrier=[piece], rho=[rho],
-                   mu=0.01, alpha=1.0, alpha_rho=10.0, k0=[0.5])
-
-
-@pytest.mark.parametrize("guard", [True, False])
-def test_sample_exact_guard_keeps_rho_nonnegative(guard: bool) -> None:
-    flt = SafetyFilter(_guard_problem(), dt=0.2, guard=guard)
-    traj = simulate(flt, [0.0], 6.0, lambda t: 1.0)
-    if guard:
-        # k settles on ρ = 0, where rounding and the solver's row accuracy move ρ a little
-        # either way: the guard accepts margins above −τ (τ = GUARD_TOL + row_tol, DAQP's
-        # primal tolerance 1e-8) rather than halving steps for them
-        assert flt.guard_tol == pytest.approx(GUARD_TOL + 1e-8)
-        assert traj.rho.min() >= -flt.guard_tol
-        assert np.any(traj.guard_scale[:-1] < 1.0)  # it had to act
-    else:  # the Euler k-step alone crosses ρ = 0 by far more than rounding
-        assert traj.rho.min() < -1e-4  # measured −4.0e-4
+        SafetyFilter(model, dt=0.0)
+    # γ_h = 5: dt = 0.25 gives γ·dt = 1.25 > 1, where φ⁺ ≥ (1 − γ·dt)φ no longer keeps φ ≥ 0
+    with pytest.raises(ProblemError, match=r"alpha = 5 with dt = 0.25: γ·dt = 1.25 > 1.*0\.2 s"):
+        SafetyFilter(model, dt=0.25)
+    with pytest.raises(ProblemError, match=r"gamma of LMI 'R1' = 5"):
+        SafetyFilter(lmi.make_model(gamma_h=1.0), dt=0.25)
+    with pytest.raises(ProblemError, match="safe_tol"):
+        SafetyFilter(model, safe_tol=0.0)
+    assert SafetyFilter(model, dt=0.2).dt == 0.2
 
 
 def test_reset_restores_initial_behaviour() -> None:
@@ -233,14 +291,12 @@ def test_reset_restores_initial_behaviour() -> None:
     assert np.array_equal(flt.k, [0.0, 2.0])
 
 
-def test_two_filters_of_one_problem_do_not_share_rows() -> None:
-    """Blocks bind to their filter's buffers: each filter compiles its own copy."""
-    from pcbf_rt.models import lmi
-
-    for problem in (acc.make_problem(acc.SCENARIOS["sudden_stop"].leader), lmi.make_problem()):
-        alone = SafetyFilter(problem, dt=0.01)
-        a, b = SafetyFilter(problem, dt=0.01), SafetyFilter(problem, dt=0.01)
-        x = np.zeros(problem.n_x)
+def test_two_filters_of_one_model_do_not_share_buffers() -> None:
+    """Each filter has its own evaluator, QP and snapshot buffers."""
+    for model in (acc.make_model(acc.SCENARIOS["sudden_stop"].leader), lmi.make_model()):
+        alone = SafetyFilter(model, dt=0.01)
+        a, b = SafetyFilter(model, dt=0.01), SafetyFilter(model, dt=0.01)
+        x = np.zeros(2)
         for i in range(50):
             ua = a(x, [1.0], i * 0.01)
             b(x + 0.1, [-1.0], i * 0.01)  # interleaved calls on a different state
@@ -261,35 +317,55 @@ class _FreshBufferDaqp(Backend):
     def _solve(self) -> QpStatus:
         status = self.inner.solve(verify=False)
         self.iterations = self.inner.iterations
-        self.z = self.inner.z.copy()  # a new buffer: ctx.z can no longer share it
+        self.z = self.inner.z.copy()  # a new buffer every time
         return status
 
     def reset_warm_start(self) -> None:
         self.inner.reset_warm_start()
 
 
-def test_blocks_read_the_solution_whether_or_not_the_backend_keeps_its_buffer() -> None:
-    """The filter lets blocks read the backend's ``z`` as ``ctx.z`` (no copy per refinement
-    round) and copies when a backend replaces its buffer: on the LMI replay (refinement on
-    most steps) both give the same records bit for bit as plain DAQP, before and after
-    ``reset()``."""
-    from pcbf_rt.bench.scenarios import all_scenarios
-
-    sc = all_scenarios()["lmi_double_integrator"]
-    plain = SafetyFilter(sc.problem(), "daqp", dt=sc.dt)
-    fresh = SafetyFilter(sc.problem(), _FreshBufferDaqp(), dt=sc.dt)
-    assert plain._ctx.z is plain.backend.z
+def test_a_backend_that_replaces_its_buffer_still_delivers_every_answer() -> None:
+    """The filter hands the backend its record buffer for the answer; a backend that assigns
+    a new array instead is copied back (Backend.solve): on the LMI replay (refinement on most
+    steps) the records equal plain DAQP's bit for bit, before and after ``reset()``."""
+    plain = SafetyFilter(lmi.make_model(), "daqp", dt=0.005)
+    fresh = SafetyFilter(lmi.make_model(), _FreshBufferDaqp(), dt=0.005)
+    ref = lmi.reference().value
     for _ in range(2):
         xs = [np.zeros(2), np.zeros(2)]
-        for i, r in enumerate(sc.references()):
+        for i in range(200):
             recs = []
             for j, flt in enumerate((plain, fresh)):
-                u = flt(xs[j], r, i * sc.dt)
-                xs[j] = sc.plant(xs[j], float(u[0]))
+                flt(xs[j], ref(i * 0.005), i * 0.005)
+                xs[j] = flt.predicted_state()
                 recs.append(flt.last)
             assert np.array_equal(recs[0].data, recs[1].data)
             assert recs[0].solves == recs[1].solves
-        assert fresh._ctx.z is not fresh.backend.z
         for flt in (plain, fresh):
             flt.reset()
-        assert plain._ctx.z is plain.backend.z
+
+
+@pytest.mark.parametrize("direct", [True, False], ids=["c-api", "model"])
+def test_daqp_reads_upper_bounds_in_place_and_survives_bounds_turning_infinite(
+        direct: bool) -> None:
+    """The DAQP backend refreshes both bound vectors in place; it must still see hi.
+
+    The last step makes a bound of the warm working set +inf, on which DAQP 0.11 returns NaN
+    with a success flag; the backend must retry cold rather than report a failure.
+    """
+    from pcbf_rt.backends.daqp_ import DaqpBackend
+    from pcbf_rt.compiler import QpData
+
+    qp = QpData(np.diag([2.0, 2.0]), np.ones((2, 2), dtype=bool))
+    qp.A[:] = np.eye(2)
+    qp.q[:] = [-4.0, -4.0]  # unconstrained optimum (2, 2)
+    be = DaqpBackend(direct=direct)
+    be.setup(qp)
+    assert be.direct is direct
+    assert be.solve().value == "solved" and np.allclose(be.z, [2.0, 2.0])
+    qp.hi[:] = [1.0, 0.5]
+    assert be.solve().value == "solved" and np.allclose(be.z, [1.0, 0.5], atol=1e-12)
+    qp.lo[:] = [1.5, -math.inf]
+    qp.hi[:] = [math.inf, 0.25]
+    assert be.solve().value == "solved" and np.allclose(be.z, [2.0, 0.25], atol=1e-12)
+    assert be.cold_retries == 1

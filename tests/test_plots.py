@@ -43,14 +43,30 @@ def test_figure_panels() -> None:
     traj = scenario.run()
     fig4 = plots.lmi_eigen_figure(scenario, traj)
     labels = [ax.get_ylabel() for ax in fig4.axes if ax.get_visible()]
-    assert labels == ["eigenvalues of R1", "eigenvalues of R2", "eigenvalues of R3", "h",
-                      "input u", "parameter b"]
+    assert labels == ["eigenvalues of R1 (symlog)", "eigenvalues of R2 (symlog)",
+                      "eigenvalues of R3 (symlog)", "h (symlog)", "input u", "parameter b"]
     fig5 = plots.lmi_phase_figure(scenario, traj, n_ellipses=5)
     assert len(fig5.axes[0].lines) == 5 + 3  # ellipses, trajectory, two bound lines
     acc = config.load(CONFIGS / "acc_sudden_stop.toml", dt=0.05)
     fig3 = plots.acc_figure(acc, acc.run())
-    assert [ax.get_ylabel() for ax in fig3.axes] == ["position [m]", "velocity [m/s]",
-                                                     "input u [m/s²]", "h, ρ"]
+    assert [ax.get_ylabel() for ax in fig3.axes] == [
+        "position [m]", "velocity [m/s]", "input u [m/s²]",
+        "h [m], ρ1 [m], ρ2, ρ3 [m/s] (symlog)"]
+
+
+def test_figures_show_what_a_reader_needs() -> None:
+    """u_ref on a bound is drawn above the bound line (u_ref = 1 in Fig. 3 sits on +1), the
+    zero line of h and ρ is in the legend, and λ_min near 0 is on a symlog axis."""
+    acc = config.load(CONFIGS / "acc_sudden_stop.toml", dt=0.05)
+    fig3 = plots.acc_figure(acc, acc.run())
+    inputs, barrier = fig3.axes[2], fig3.axes[3]
+    lines = {ln.get_label(): ln for ln in inputs.get_lines()}
+    assert lines["u_ref"].get_zorder() > lines["input bounds"].get_zorder()
+    assert lines["u_ref"].get_linewidth() > lines["input bounds"].get_linewidth()
+    assert "0 (safe-set boundary)" in [t.get_text() for t in barrier.get_legend().get_texts()]
+    lmi = config.load(CONFIGS / "lmi_double_integrator.toml", dt=0.01)
+    fig4 = plots.lmi_eigen_figure(lmi, lmi.run())
+    assert all(ax.get_yscale() == "symlog" for ax in fig4.axes[:3])
 
 
 def test_ellipse_boundary_is_the_level_set() -> None:

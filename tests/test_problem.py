@@ -71,7 +71,7 @@ def test_nonlinear_class_k_is_used_in_the_row() -> None:
     flt = SafetyFilter(_problem(alpha=lambda y: y**3), dt=0.01)
     flt([0.5], [0.0], 0.0)
     # barrier row: −u ≥ −α(h) = −0.5³
-    row = flt.qp.row_of("barrier").start
+    row = flt.qp.row_of("model").start
     assert flt.qp.lo[row] == pytest.approx(-(0.5**3))
 
 

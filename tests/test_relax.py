@@ -9,7 +9,6 @@ from pcbf_rt import SafetyFilter
 from pcbf_rt.backends import QpStatus, make_backend
 from pcbf_rt.models import acc
 from pcbf_rt.relax import SlackQP
-from pcbf_rt.stepper import rk4_step
 
 
 # DAQP is the fallback solver. The iterative backends are not used for it: cold on this
@@ -18,7 +17,7 @@ from pcbf_rt.stepper import rk4_step
 @pytest.mark.parametrize("backend", ["daqp"])
 def test_slack_is_zero_on_feasible_steps(backend: str) -> None:
     sc = acc.SCENARIOS["sudden_stop"]
-    flt = SafetyFilter(acc.make_problem(sc.leader), backend="daqp", dt=0.01)
+    flt = SafetyFilter(acc.make_model(sc.leader), backend="daqp", dt=0.01)
     relaxed = SlackQP(flt.qp)
     solver = make_backend(backend)
     solver.setup(relaxed)
@@ -34,12 +33,12 @@ def test_slack_is_zero_on_feasible_steps(backend: str) -> None:
             # relaxed solution is the PCBF-QP's; 1e-5 is the backend agreement tolerance
             assert relaxed.slack(solver.z) <= 1e-6
             assert abs(solver.z[0] - u[0]) <= 1e-5
-        x = rk4_step(lambda t, x, u: flt.problem.xdot(x, u), t, x, u, 0.01)
+        x = flt.predicted_state()
 
 
 def test_fallback_solver_is_independent_of_the_main_backend() -> None:
-    flt = SafetyFilter(acc.make_problem(acc.SCENARIOS["sudden_stop"].leader), backend="osqp")
+    flt = SafetyFilter(acc.make_model(acc.SCENARIOS["sudden_stop"].leader), backend="osqp")
     assert flt.fallback.backend_name == "daqp"
     with pytest.raises(Exception, match="unknown backend"):
-        SafetyFilter(acc.make_problem(acc.SCENARIOS["sudden_stop"].leader),
+        SafetyFilter(acc.make_model(acc.SCENARIOS["sudden_stop"].leader),
                      fallback_backend="nope")

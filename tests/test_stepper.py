@@ -27,7 +27,7 @@ def test_time_varying_plant_is_evaluated_inside_the_stages() -> None:
 
 def test_trajectory_record() -> None:
     sc = acc.SCENARIOS["constant_speed_leader"]
-    flt = SafetyFilter(acc.make_problem(sc.leader), dt=0.05)
+    flt = SafetyFilter(acc.make_model(sc.leader), dt=0.05)
     traj = simulate(flt, sc.x0, 1.0, lambda t: 1.0)
     assert traj.steps == 20 and traj.t[-1] == pytest.approx(1.0)
     assert traj.x.shape == (21, 2) and traj.pieces.shape == (21, 3) and traj.rho.shape == (21, 3)
@@ -36,8 +36,9 @@ def test_trajectory_record() -> None:
     assert traj.piece_names == ("h0", "h1", "h2") and traj.rho_names == ("rho1", "rho2", "rho3")
     assert traj.state_names == ("p", "v") and traj.param_names == ("p0", "v0")
     # the last row's h and ρ are evaluated at the final state and parameter
-    last = flt.barrier.evaluate(traj.x[-1], traj.k[-1], 1.0, np.empty(3))
-    assert traj.h[-1] == last
+    pieces, rho, _ = flt.values(traj.x[-1], traj.k[-1], 1.0)
+    assert traj.h[-1] == pieces.min() and np.array_equal(traj.rho[-1], rho)
+    assert traj.safe.all() and traj.rounds.sum() == 0
     assert np.array_equal(traj.k[-1], flt.k)
     with pytest.raises(ProblemError, match="horizon"):
         simulate(flt, sc.x0, -1.0, lambda t: 1.0)
@@ -47,7 +48,7 @@ def test_same_run_twice_is_bit_identical() -> None:
     sc = acc.SCENARIOS["sudden_stop"]
     runs = []
     for _ in range(2):
-        flt = SafetyFilter(acc.make_problem(sc.leader), dt=0.01)
+        flt = SafetyFilter(acc.make_model(sc.leader), dt=0.01)
         runs.append(simulate(flt, sc.x0, sc.horizon, lambda t: 1.0))
     a, b = runs
     for field in ("x", "k", "u", "pieces", "rho"):

@@ -134,6 +134,10 @@ class Backend(ABC):
             self.error = f"{type(exc).__name__}: {exc}"
             status = QpStatus.ERROR
         else:
+            out = self._out
+            if out is not None and self.z is not out:  # a backend replaced its buffer
+                np.copyto(out, self.z)
+                self.z = out
             self.error = ""
             if status is QpStatus.SOLVED:
                 if not math.isfinite(sum(self.z.tolist())) and not all_finite(self.z):

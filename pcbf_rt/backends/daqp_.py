@@ -55,6 +55,7 @@ class DaqpBackend(Backend):
 
     def _setup(self, qp: QpData) -> None:
         self.cold_retries = 0
+        self._stale = False
         self._sense = np.zeros(qp.n_rows, dtype=np.int32)
         self._new_model(qp)
 
@@ -88,6 +89,11 @@ class DaqpBackend(Backend):
         self._update_args = (None, qp.q, qp.A, None, qp.lo)
 
     def _solve(self) -> QpStatus:
+        if self._stale:  # the warm start was dropped: set up again from this step's data
+            qp = self.qp
+            assert qp is not None
+            self._stale = False
+            self._new_model(qp)
         flag = self._solve_current()
         if flag is None:
             # DAQP 0.11 returns NaN with exit flag 1 when a bound of a row in its working set
@@ -136,9 +142,12 @@ class DaqpBackend(Backend):
         return max(PRIMAL_TOL, self.options.eps)
 
     def reset_warm_start(self) -> None:
-        """Rebuild the model so no working set carries over."""
-        if self.qp is not None:
-            self._new_model(self.qp)
+        """Drop the working set: the next solve sets DAQP up again from its own data.
+
+        Not now: the data of a failed step may be one DAQP's setup itself rejects (a lower bound
+        above an upper bound after a tightening), and the next step's data will differ.
+        """
+        self._stale = True
 
     @staticmethod
     def version() -> str:

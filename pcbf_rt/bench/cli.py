@@ -19,15 +19,23 @@ import numpy as np
 
 NOTES = [
     "- `pcbf_rt:<backend>` times `flt(x, u_ref, t)` of a compiled `SafetyFilter` (input "
-    "checks, rows, solve, answer verification, guard, StepRecord). `floor:daqp` is the same "
-    "QP hand-written for this one problem (`pcbf_rt/bench/hand_acc.py`, `hand_lmi.py`): the "
-    "same rows, warm `daqp.Model`, same guard, no checks or records. `qpsolvers:*` use the "
-    "hand-written rows with `qpsolvers.solve_qp` set up from scratch every call (tolerances "
-    "as pcbf_rt's qpsolvers backend maps eps = 1e-9). `cvxpy:*` re-solve a parametrised "
-    "(DPP) problem with `warm_start=True` and cvxpy's default solver settings: for the "
-    "adaptive cruise the QP (rows at −∞ get the stand-in −1e6), for the LMI example the "
-    "three LMIs as exact PSD constraints. `sdp:*` is the library's exact-SDP reference "
-    "filter (`pcbf_rt.sdp.exact_filter`).",
+    "checks, one CasADi evaluation of the rows, solve, sample-exact rounds, answer "
+    "verification, guard, StepRecord). `floor:daqp` is the same QP hand-written for this one "
+    "problem (`pcbf_rt/bench/hand_acc.py`, `hand_lmi.py`, `hand_examples.py`, "
+    "`hand_point_robot.py`): the same rows, warm `daqp.Model`, the same sample-exact margins, "
+    "guard and k-update, no checks or records. `qpsolvers:*` use the hand-written rows with "
+    "`qpsolvers.solve_qp` set up from scratch every call (tolerances as pcbf_rt's qpsolvers "
+    "backend maps eps = 1e-9). `cvxpy:*` re-solve a parametrised (DPP) problem with "
+    "`warm_start=True` and cvxpy's default solver settings: for the adaptive cruise the QP "
+    "(rows at −∞ get the stand-in −1e6), for the LMI example the three LMIs as exact PSD "
+    "constraints. `sdp:*` is the library's exact-SDP reference filter "
+    "(`pcbf_rt.sdp.exact_filter`).",
+    "- `cbfpy` (cbfpy_point_robot) times cbfpy's jitted `CBF.safety_filter(z, u_ref, z_obs)` "
+    "and the conversion of its answer to NumPy, on the demo's configuration with "
+    "`relax_qp=False` (the hard CBF-QP pcbf_rt solves) and `solver_tol=1e-9`, in its own "
+    "process with the environment cbfpy's demos set (64-bit JAX on CPU, single-threaded "
+    "Eigen and BLAS). The pcbf_rt model pins its one parameter (k̇ = 0) and declares the "
+    "barrier rows without sample-exact margins, so both solve the same QP.",
     "- OSQP and `OSQP_ALGEBRA_BACKEND`: without it, every `osqp.OSQP()` (which "
     "`qpsolvers.solve_qp` and cvxpy create per call) first tries to import the CUDA and MKL "
     "algebra builds and fails. A user does not set it, so `qpsolvers:osqp` and "
@@ -41,9 +49,11 @@ NOTES = [
     "Clarabel solves the exact SDP on that step's data (same non-LMI rows, the LMIs as PSD "
     "cones).",
     "- Miss rates: fraction of calls longer than 1000 µs (1 kHz) and 100 µs (10 kHz). "
-    "Non-opt. = steps the library solved by its fallback (relaxed/hold); failed = calls "
-    "that raised (u = 0 applied).",
+    "Non-opt. = steps the library did not solve as intended (relaxed, hold or unsafe); "
+    "failed = calls that raised (u = 0 applied).",
 ]
+DEFAULT_DIR = "bench-results"
+"""Where the full results go when no output option is given."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -59,7 +69,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repeat", type=int, default=1, metavar="N",
                    help="repetitions, each in a fresh worker process (default 1)")
     p.add_argument("--quick", action="store_true",
-                   help="about 30 s: one replay per method truncated to 300 steps, short "
+                   help="about a minute: one replay per method truncated to 300 steps, short "
                         "warm-up, small scaling and allocation runs (not for publication)")
     p.add_argument("--pin", type=int, metavar="CPU",
                    help="pin worker processes to this CPU (os.sched_setaffinity)")
@@ -80,7 +90,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="also run the scaling benchmark (dense backends against OSQP)")
     p.add_argument("--extended", action="store_true",
                    help="scaling: add sizes past the issue's ranges")
-    p.add_argument("--json", metavar="PATH", help="write the results document (JSON)")
+    p.add_argument("--json", metavar="PATH",
+                   help="write the results document (JSON); without --json, --markdown and "
+                        f"--out both go to {DEFAULT_DIR}/<date>-<machine>[-quick].json/.md")
     p.add_argument("--markdown", metavar="PATH", help="write the Markdown report")
     p.add_argument("--plot", metavar="PATH",
                    help="write the latency ECDF PNG (and PATH-scaling.png with --scaling)")
@@ -147,14 +159,20 @@ def run_from_args(args: argparse.Namespace, out: IO[str], err: IO[str],
     doc, raw = outcome
     doc["notes"] = [*NOTES, *(f"- {n}" for n in args.note)]
     paths: dict[str, Path] = {}
+    stem_name = f"{time.strftime('%Y-%m-%d')}-{machine.slug(doc['machine'])}" \
+        f"{'-quick' if args.quick else ''}"
     if args.out:
-        stem = Path(args.out) / f"{time.strftime('%Y-%m-%d')}-{machine.slug(doc['machine'])}"
-        stem.parent.mkdir(parents=True, exist_ok=True)
+        stem = Path(args.out) / stem_name
         paths = {"json": stem.with_suffix(".json"), "markdown": stem.with_suffix(".md"),
                  "plot": Path(f"{stem}-latency.png")}
     for key in ("json", "markdown", "plot"):
         if getattr(args, key):
             paths[key] = Path(getattr(args, key))
+    if "json" not in paths and "markdown" not in paths:
+        stem = Path(DEFAULT_DIR) / stem_name
+        paths.update({"json": stem.with_suffix(".json"), "markdown": stem.with_suffix(".md")})
+    for path in paths.values():
+        path.parent.mkdir(parents=True, exist_ok=True)
     if "plot" in paths:
         report.ecdf_figure(doc, paths["plot"], raw)
         if doc.get("scaling"):
@@ -166,9 +184,9 @@ def run_from_args(args: argparse.Namespace, out: IO[str], err: IO[str],
         paths["json"].write_text(json.dumps(_clean(doc), indent=1) + "\n")
     if "markdown" in paths:
         paths["markdown"].write_text(text)
-    print(text, file=out)
+    print(report.short_table(_clean(doc)), file=out)
     for path in paths.values():
-        print(f"wrote {path}", file=err)
+        print(f"wrote {path}", file=out)
     return 0
 
 

@@ -12,9 +12,10 @@ scenario the worker
    needs one), so slow drifts of a shared machine hit all methods alike; every filter call is
    timed with ``time.perf_counter_ns``; ``gc.collect()`` runs before each replay, and with
    ``gc: false`` the collector is off during the replays;
-4. then, untimed: the per-segment breakdown of the library's calls
-   (:mod:`pcbf_rt.bench.breakdown`) and, for the LMI scenario, max |u − u_SDP| on the same
-   states (an exact Clarabel SDP solved on each step's own data after the call).
+4. then, untimed, for the LMI scenario: max |u − u_SDP| on the same states (an exact
+   Clarabel SDP solved on each step's own data after the call).
+
+A feedback reference u_ref(t, x) and the plant step are computed between the timed calls.
 """
 
 from __future__ import annotations
@@ -29,65 +30,82 @@ from typing import Any
 
 import numpy as np
 
-from pcbf_rt.bench import breakdown as bd
 from pcbf_rt.bench.machine import load_average, source_digest
 from pcbf_rt.bench.methods import Method, make
 from pcbf_rt.bench.scenarios import BenchScenario, all_scenarios
 from pcbf_rt.constraints.base import FloatArray
 
+ENV_KEYS = ("OSQP_ALGEBRA_BACKEND", "XLA_FLAGS", "OPENBLAS_NUM_THREADS", "JAX_ENABLE_X64",
+            "JAX_PLATFORMS")
+"""Environment variables a worker records (those a method's process may set)."""
 
-def replay(method: Method, sc: BenchScenario, refs: list[FloatArray], steps: int,
-           lat: np.ndarray, us: np.ndarray) -> tuple[int, int]:
-    """One closed-loop replay from x0 = 0, timing every ``method.step`` call.
+
+def timer_overhead_ns(samples: int = 20_000) -> float:
+    """Median cost of one ``perf_counter_ns`` stamp on this machine [ns]."""
+    pc = time.perf_counter_ns
+    diffs = np.empty(samples)
+    for i in range(samples):
+        a = pc()
+        diffs[i] = pc() - a
+    return float(np.median(diffs))
+
+
+def replay(method: Method, sc: BenchScenario, refs: list[FloatArray] | None, steps: int,
+           lat: np.ndarray, us: np.ndarray, ws: list[FloatArray] | None = None
+           ) -> tuple[int, int]:
+    """One closed-loop replay from the scenario's x0, timing every ``method.step`` call.
 
     Args:
         method: The method (already reset).
         sc: The scenario.
-        refs: u_ref per step.
+        refs: u_ref per step (None: the scenario's feedback reference, computed untimed).
         steps: Calls to make (≤ len(refs)).
         lat: Output latencies [ns], shape (≥ steps,).
-        us: Output inputs u, shape (≥ steps,).
+        us: Output inputs u, shape (≥ steps, m).
+        ws: Measured inputs per step (None without measured inputs).
 
     Returns:
         (failures, non_optimal): calls that raised (u = 0 applied) and calls the method did
-        not solve as intended (the library's relaxed or hold steps).
+        not solve as intended (the library's relaxed, hold or unsafe steps).
     """
     step, ok, plant, dt = method.step, method.ok, sc.plant, sc.dt
+    predicted = method.predicted if sc.predicted else None
+    u_ref = sc.u_ref
     pc = time.perf_counter_ns
-    x = np.zeros(2)
+    x = np.array(sc.x0, dtype=np.float64)
+    m = us.shape[1]
     failures = non_optimal = 0
     for i in range(steps):
         t = i * dt
-        ur = refs[i]
+        ur = refs[i] if refs is not None else np.asarray(u_ref(t, x), dtype=np.float64)
         t0 = pc()
         try:
-            out = step(x, ur, t)
+            out = step(x, ur, t) if ws is None else step(x, ur, t, ws[i])
         except Exception:  # a baseline that fails a step is counted, the replay goes on
             out = None
         lat[i] = pc() - t0
         if out is None:
             failures += 1
-            u = 0.0
+            us[i] = 0.0
         else:
-            u = float(out[0])
+            us[i] = out[:m]
             if not ok():
                 non_optimal += 1
-        us[i] = u
-        x = plant(x, u)
+        x = predicted() if predicted is not None and out is not None else plant(x, us[i])
     return failures, non_optimal
 
 
 def run_scenario(sc: BenchScenario, names: list[str], plan: dict[str, Any]) -> dict[str, Any]:
     """Measure every method of ``names`` on ``sc`` (steps 1–3 of the module doc)."""
     steps = sc.steps if plan.get("max_steps") is None else min(sc.steps, plan["max_steps"])
-    refs = sc.references(steps)
+    refs, ws = sc.references(steps), sc.inputs(steps)
     methods = [make(n, sc) for n in names]
-    lat_buf, u_buf = np.zeros(steps, dtype=np.int64), np.zeros(steps)
+    lat_buf, u_buf = np.zeros(steps, dtype=np.int64), np.zeros((steps, sc.n_u))
     warm = min(plan["warmup"], steps)
     est: dict[str, float] = {}
     for m in methods:
         t0 = time.perf_counter_ns()
-        replay(m, sc, refs, max(warm, 1), lat_buf, u_buf)
+        replay(m, sc, refs, max(warm, 1), lat_buf, u_buf, ws)
         est[m.name] = (time.perf_counter_ns() - t0) / max(warm, 1)
         m.reset()
     wanted = math.ceil(plan["min_calls"] / steps)
@@ -108,7 +126,7 @@ def run_scenario(sc: BenchScenario, names: list[str], plan: dict[str, Any]) -> d
                 gc.disable()
             t0 = time.perf_counter_ns()
             try:
-                f, no = replay(m, sc, refs, steps, lat_buf, u_buf)
+                f, no = replay(m, sc, refs, steps, lat_buf, u_buf, ws)
             finally:
                 gc.enable()
             spent[m.name] += time.perf_counter_ns() - t0
@@ -123,11 +141,7 @@ def run_scenario(sc: BenchScenario, names: list[str], plan: dict[str, Any]) -> d
              "latencies_ns": np.concatenate(lat[m.name]).tolist(),
              "u": first_u[m.name].tolist(), "failures": counts[m.name][0],
              "non_optimal": counts[m.name][1]} for m in methods]
-    out: dict[str, Any] = {"runs": runs, "breakdown": [], "accuracy": []}
-    if plan.get("breakdown", True):
-        for m in methods:
-            if m.filter is not None and m.name.startswith("pcbf_rt:"):
-                out["breakdown"].append(_breakdown(m.name, sc, refs, steps, first_u[m.name]))
+    out: dict[str, Any] = {"runs": runs, "accuracy": []}
     if plan.get("accuracy") and sc.example == "lmi":
         for m in methods:
             if m.filter is not None:
@@ -135,29 +149,7 @@ def run_scenario(sc: BenchScenario, names: list[str], plan: dict[str, Any]) -> d
     return out
 
 
-def _breakdown(name: str, sc: BenchScenario, refs: list[FloatArray], steps: int,
-               u_timed: np.ndarray) -> dict[str, Any]:
-    """Replica replay of a fresh filter against a plain replay of another fresh filter.
-
-    Fresh filters on both sides: after ``reset()`` some solvers keep internal state (OSQP's
-    adapted ρ, PIQP's), so a replay after a reset need not repeat a fresh filter's bit for bit;
-    that difference is reported separately (``max_abs_du_reset_vs_fresh``, against the first
-    timed replay, which followed the warm-up and a reset).
-    """
-    plain, inst = make(name, sc), make(name, sc)
-    assert inst.filter is not None
-    step, samples = bd.segment_samples(inst.filter)
-    lat, u_plain, u_inst = (np.zeros(steps, dtype=np.int64), np.zeros(steps),
-                            np.zeros(steps))
-    replay(plain, sc, refs, steps, lat, u_plain)
-    gc.collect()
-    replay(Method(name, step, inst.reset, inst.ok, inst.filter), sc, refs, steps, lat, u_inst)
-    return {"scenario": sc.name, "method": name, "segments": samples, "call_ns": lat.tolist(),
-            "max_abs_du_vs_plain": float(np.max(np.abs(u_inst - u_plain))),
-            "max_abs_du_reset_vs_fresh": float(np.max(np.abs(u_timed - u_plain)))}
-
-
-def _accuracy(m: Method, sc: BenchScenario, refs: list[FloatArray], steps: int
+def _accuracy(m: Method, sc: BenchScenario, refs: list[FloatArray] | None, steps: int
               ) -> dict[str, Any]:
     """Max |u − u_SDP| along the method's own replay, u_SDP solved on each step's data."""
     from pcbf_rt.backends.base import SolverOptions
@@ -168,12 +160,13 @@ def _accuracy(m: Method, sc: BenchScenario, refs: list[FloatArray], steps: int
     shadow = SdpBackend("clarabel", SolverOptions(verify_tol=0.0))
     shadow.setup(flt.qp)
     m.reset()
+    assert refs is not None
     diffs, misses = [], 0
-    x = np.zeros(2)
+    x = np.array(sc.x0, dtype=np.float64)
     for i in range(steps):
-        u = float(flt(x, refs[i], i * sc.dt)[0])
+        u = flt(x, refs[i], i * sc.dt).copy()
         if shadow.solve().value == "solved":
-            diffs.append(abs(u - float(shadow.z[0])))
+            diffs.append(abs(float(u[0]) - float(shadow.z[0])))
         else:
             misses += 1
         x = sc.plant(x, u)
@@ -189,15 +182,16 @@ def run_plan(plan: dict[str, Any]) -> dict[str, Any]:
         os.sched_setaffinity(0, {int(plan["pin"])})
     scenarios = all_scenarios()
     out: dict[str, Any] = {"repeat": plan.get("repeat", 0), "pid": os.getpid(),
+                           "process": plan.get("process", "main"),
                            "affinity": sorted(os.sched_getaffinity(0)), "gc": plan["gc"],
-                           "env": {k: os.environ.get(k) for k in ("OSQP_ALGEBRA_BACKEND",)},
+                           "env": {k: os.environ.get(k) for k in ENV_KEYS},
                            "load_before": load_average(),
-                           "timer_overhead_ns": bd.timer_overhead_ns(),
-                           "runs": [], "breakdown": [], "accuracy": []}
+                           "timer_overhead_ns": timer_overhead_ns(),
+                           "runs": [], "accuracy": []}
     t0 = time.perf_counter()
     for name, methods in plan["methods"].items():
         part = run_scenario(scenarios[name], methods, plan)
-        for key in ("runs", "breakdown", "accuracy"):
+        for key in ("runs", "accuracy"):
             out[key] += part[key]
     out["wall_s"] = time.perf_counter() - t0
     out["load_after"] = load_average()

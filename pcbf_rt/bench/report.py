@@ -57,43 +57,6 @@ def targets_table(targets: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
-def breakdown_tables(breakdown: list[dict[str, Any]], method: str = "pcbf_rt:daqp"
-                     ) -> list[str]:
-    """Segment table of ``method`` per scenario, then group sums of every library method."""
-    lines: list[str] = []
-    for b in breakdown:
-        if b["method"] != method:
-            continue
-        lines += [f"**{b['scenario']}**, `{method}` (mean and p50 per call, µs):", "",
-                  "| segment | group | mean µs | p50 µs | share of parts |",
-                  "|---|---|--:|--:|--:|"]
-        parts = b["sum_of_parts_mean_us"]
-        for s in b["segments"]:
-            lines.append(f"| `{s['segment']}` | {s['group']} | {_f(s['mean_us'])} | "
-                         f"{_f(s['p50_us'])} | {100 * s['mean_us'] / parts:.0f} % |")
-        lines += [f"| **sum of parts** | | {_f(parts)} | | |",
-                  f"| instrumented call (whole) | | {_f(b['instrumented_call_mean_us'])} | "
-                  f"{_f(b['instrumented_call_p50_us'])} | |",
-                  f"| plain call (timed replays) | | {_f(b['plain_call_mean_us'])} | "
-                  f"{_f(b['plain_call_p50_us'])} | |", ""]
-    lines += ["Group sums of the mean per call (µs) for every library method. `matches`: a fresh "
-              "filter called with phase stamps on returned the same u at every step as a fresh "
-              "filter called plainly. `after reset()`: max abs Δu between the first timed replay "
-              "(warm-up, then `reset()`) and a fresh filter's replay — nonzero where the solver "
-              "keeps state across `reset()`:", "",
-              "| scenario | method | model | rows | solver | bookkeeping | sum of parts | "
-              "plain call mean | matches | after reset() |",
-              "|---|---|--:|--:|--:|--:|--:|--:|---|--:|"]
-    for b in breakdown:
-        g = b["groups_mean_us"]
-        lines.append(f"| {b['scenario']} | `{b['method']}` | {_f(g.get('model'))} | "
-                     f"{_f(g.get('rows'))} | {_f(g.get('solver'))} | "
-                     f"{_f(g.get('bookkeeping'))} | {_f(b['sum_of_parts_mean_us'])} | "
-                     f"{_f(b['plain_call_mean_us'])} | {'yes' if b['matches_call'] else 'NO'} | "
-                     f"{_f(b.get('max_abs_du_reset_vs_fresh'))} |")
-    return lines
-
-
 def alloc_table(alloc: list[dict[str, Any]]) -> list[str]:
     """The tracemalloc results."""
     lines = ["| loop | method | calls | baseline B | end B | growth B | growth outside the "
@@ -268,30 +231,63 @@ def _code_line(doc: dict[str, Any]) -> str:
             f"{', '.join(code['source_digests'])}; results mix code versions")
 
 
+def _method_text(c: dict[str, Any], doc: dict[str, Any]) -> str:
+    """How the calls were timed (the quick run says what it did, not its zero budgets)."""
+    head = (f"Every filter call of whole closed-loop replays timed with "
+            f"`time.perf_counter_ns` after {c['warmup']} untimed warm-up steps")
+    if c["quick"]:
+        return (f"{head}; QUICK: one replay per method and process, truncated to "
+                f"{c.get('max_steps') or 300} steps (not for publication). Wall time "
+                f"{doc.get('wall_s', 0):.0f} s.")
+    return (f"{head}; at least {c['min_calls']:,} calls per method and process unless that "
+            f"exceeds {c['budget_s']} s (then fewer whole replays, at least one). Wall time "
+            f"{doc.get('wall_s', 0):.0f} s.")
+
+
+def unavailable_lines(doc: dict[str, Any]) -> list[str]:
+    """One line per method left out because it cannot run on the measuring machine."""
+    return [f"- `{u['method']}` ({u['scenario']}): not measured: {u['reason']}"
+            for u in doc.get("unavailable", [])]
+
+
+def short_table(doc: dict[str, Any]) -> str:
+    """A few plain-text lines per scenario: method, p50, p99 and p50 over the floor's p50."""
+    lines = []
+    for sc in dict.fromkeys(r["scenario"] for r in doc["results"]):
+        lines.append(sc)
+        for r in doc["results"]:
+            if r["scenario"] == sc:
+                ratio = r.get("p50_over_floor")
+                bad = (f"  non-optimal {r['non_optimal']}, failed {r['failures']}"
+                       if r["non_optimal"] or r["failures"] else "")
+                lines.append(f"  {r['method']:<24} p50 {_f(r['p50_us']):>7} µs  p99 "
+                             f"{_f(r['p99_us']):>7} µs  p50/floor "
+                             f"{'–' if ratio is None else f'{ratio:.2f}':>5}{bad}")
+        lines += [f"  {u['method']}: not measured: {u['reason']}"
+                  for u in doc.get("unavailable", []) if u["scenario"] == sc]
+    return "\n".join(lines)
+
+
 def markdown(doc: dict[str, Any]) -> str:
     """The whole results document as Markdown."""
     c, m = doc["config"], doc["machine"]
     pin = "not pinned" if c["pin"] is None else f"pinned to CPU {c['pin']}"
-    quick = ", QUICK (replays truncated to 300 steps: not for publication)" if c["quick"] else ""
     lines = [f"# pcbf_rt latency benchmark — {doc['created'][:10]}, {m['cpu_model']} "
              f"({m['cores']} cores)", "",
              f"Command: `{' '.join(doc['command']) or 'pcbf-rt bench'}` — {c['repeat']} "
              f"repetition(s) in separate processes, {pin}, garbage collector "
-             f"{'on' if c['gc'] else 'off'} during replays"
-             f"{quick}"
-             f". Every filter call of whole closed-loop replays timed with "
-             f"`time.perf_counter_ns` after {c['warmup']} untimed warm-up steps; at least "
-             f"{c['min_calls']:,} calls per method and process unless that exceeds "
-             f"{c['budget_s']} s (then fewer whole replays, at least one). Wall time "
-             f"{doc.get('wall_s', 0):.0f} s.", "", "## Machine", "", *_machine_lines(doc), "",
+             f"{'on' if c['gc'] else 'off'} during replays. {_method_text(c, doc)}", "",
+             "## Machine", "", *_machine_lines(doc), "",
              "## Summary: p50 / p99 per call [µs]", "", *summary_table(doc["results"]), "",
+             *unavailable_lines(doc), *([""] if doc.get("unavailable") else []),
              "## Targets (p50 ratios measured side by side in the same processes)", "",
              *targets_table(doc["targets"]), ""]
     for sc in dict.fromkeys(r["scenario"] for r in doc["results"]):
         lines += [f"## {sc}", "", *results_table(doc["results"], sc), ""]
-    if doc.get("breakdown"):
-        lines += ["## Where one call's time goes (the filter's own phase stamps, "
-                  "`SafetyFilter.record_phases`)", "", *breakdown_tables(doc["breakdown"]), ""]
+        lines += [*(f"- `{u['method']}`: not measured: {u['reason']}"
+                    for u in doc.get("unavailable", []) if u["scenario"] == sc)]
+        if lines[-1] != "":
+            lines.append("")
     if doc.get("alloc"):
         lines += ["## Allocation (tracemalloc)", "", *alloc_table(doc["alloc"]), ""]
     if doc.get("scaling"):

@@ -23,9 +23,8 @@ from typing import IO, Any
 
 import numpy as np
 
-from pcbf_rt.bench import breakdown as bd
 from pcbf_rt.bench import machine, scaling, stats
-from pcbf_rt.bench.methods import REFERENCE, all_names, env_of, methods_for
+from pcbf_rt.bench.methods import REFERENCE, all_names, env_of, methods_for, unavailable
 from pcbf_rt.bench.scenarios import SCENARIO_NAMES, all_scenarios
 
 SCHEMA = "pcbf_rt.bench/1"
@@ -61,12 +60,16 @@ class Settings:
         self.alloc_calls = min(self.alloc_calls, 10_000)
 
 
-def validate(s: Settings) -> dict[str, dict[str, list[str]]]:
+def validate(s: Settings) -> tuple[dict[str, dict[str, list[str]]], list[dict[str, str]]]:
     """Check names and group the work: env key → scenario → methods.
 
+    Returns:
+        The groups, and the methods left out because they cannot run on this machine
+        (``scenario``, ``method``, ``reason``).
+
     Raises:
-        BenchError: Unknown scenario or method (listing the valid ones), or a method that
-            none of the chosen scenarios offers.
+        BenchError: Unknown scenario or method (listing the valid ones), a method that none
+            of the chosen scenarios offers, or one asked for by name that cannot run here.
     """
     for name in s.scenarios:
         if name not in SCENARIO_NAMES:
@@ -75,6 +78,9 @@ def validate(s: Settings) -> dict[str, dict[str, list[str]]]:
     for name in s.methods or []:
         if name not in known:
             raise BenchError(f"unknown method {name!r}; allowed: {', '.join(known)}")
+        why = unavailable(name)
+        if why is not None:
+            raise BenchError(f"method {name!r} cannot run here: {why}")
     if s.repeat < 1:
         raise BenchError(f"--repeat must be ≥ 1, got {s.repeat}")
     if s.pin is not None and s.pin not in os.sched_getaffinity(0):
@@ -83,16 +89,21 @@ def validate(s: Settings) -> dict[str, dict[str, list[str]]]:
     scs = all_scenarios()
     groups: dict[str, dict[str, list[str]]] = {}
     used: set[str] = set()
+    skipped: list[dict[str, str]] = []
     for name in s.scenarios:
         for m in methods_for(scs[name].example):
             if s.methods is None or m in s.methods:
+                why = unavailable(m)
+                if why is not None:
+                    skipped.append({"scenario": name, "method": m, "reason": why})
+                    continue
                 key = json.dumps(env_of(m), sort_keys=True)
                 groups.setdefault(key, {}).setdefault(name, []).append(m)
                 used.add(m)
     for m in s.methods or []:
         if m not in used:
             raise BenchError(f"method {m!r} is not defined for the chosen scenarios")
-    return groups
+    return groups, skipped
 
 
 def snapshot(library: str, dest: Path) -> dict[str, Any]:
@@ -176,18 +187,17 @@ def _pool(workers: list[dict[str, Any]], order: dict[str, list[str]]) -> list[di
             lat = np.concatenate([np.asarray(r["latencies_ns"]) for r in runs])
             rec: dict[str, Any] = {"scenario": sc, "method": name, **stats.summarize(lat)}
             per = [stats.summarize(r["latencies_ns"]) for r in runs]
-            env = runs[0]["_w"]["env"].get("OSQP_ALGEBRA_BACKEND")
             rec.update({
                 "p50_us_per_repeat": [p["p50_us"] for p in per],
                 "p99_us_per_repeat": [p["p99_us"] for p in per],
                 "replays_per_repeat": [r["replays"] for r in runs], "steps": runs[0]["steps"],
                 "warmup": runs[0]["warmup"], "failures": sum(r["failures"] for r in runs),
                 "non_optimal": sum(r["non_optimal"] for r in runs),
-                "process": "main" if env is None else f"OSQP_ALGEBRA_BACKEND={env}",
+                "process": runs[0]["_w"].get("process", "main"),
                 "ref_method": REFERENCE, "max_abs_du_ref": None})
             if sc in ref_u:
                 u = np.asarray(runs[0]["u"])
-                rec["max_abs_du_ref"] = float(np.max(np.abs(u - ref_u[sc][:u.size])))
+                rec["max_abs_du_ref"] = float(np.max(np.abs(u - ref_u[sc][:len(u)])))
             a = acc.get((sc, name))
             rec["max_abs_du_sdp"] = None if a is None else a["max_abs_du_sdp"]
             rec["mean_abs_du_sdp"] = None if a is None else a["mean_abs_du_sdp"]
@@ -199,59 +209,19 @@ def _pool(workers: list[dict[str, Any]], order: dict[str, list[str]]) -> list[di
     return out
 
 
-def _breakdowns(workers: list[dict[str, Any]], results: list[dict[str, Any]]
-                ) -> list[dict[str, Any]]:
-    """Per (scenario, library method): mean/p50 per segment and group, parts vs whole."""
-    plain = {(r["scenario"], r["method"]): r for r in results}
-    pooled: dict[tuple[str, str], dict[str, Any]] = {}
-    for w in workers:
-        for b in w["breakdown"]:
-            p = pooled.setdefault((b["scenario"], b["method"]),
-                                  {"segments": {}, "call": [], "du": 0.0, "reset": 0.0,
-                                   "timer": w["timer_overhead_ns"]})
-            for key, col in b["segments"].items():
-                p["segments"].setdefault(key, []).extend(col)
-            p["call"] += b["call_ns"]
-            p["du"] = max(p["du"], b["max_abs_du_vs_plain"])
-            p["reset"] = max(p["reset"], b["max_abs_du_reset_vs_fresh"])
-    out = []
-    for (sc, name), p in pooled.items():
-        total = np.asarray(p["segments"].pop("total"), dtype=float) / 1e3
-        segs = {k: np.asarray(v, dtype=float) / 1e3 for k, v in p["segments"].items()}
-        groups: dict[str, float] = {}
-        rows = []
-        for key, v in segs.items():
-            g = bd.group_of(key)
-            groups[g] = groups.get(g, 0.0) + float(v.mean())
-            rows.append({"segment": key, "group": g, "mean_us": float(v.mean()),
-                         "p50_us": float(np.median(v)), "calls_with_segment": int((v > 0).sum())})
-        parts = sum(r["mean_us"] for r in rows)
-        ref = plain.get((sc, name), {})
-        out.append({"scenario": sc, "method": name, "segments": rows, "groups_mean_us": groups,
-                    "sum_of_parts_mean_us": parts,
-                    "instrumented_call_mean_us": float(total.mean()),
-                    "instrumented_call_p50_us": float(np.median(total)),
-                    "outer_call_mean_us": float(np.mean(p["call"]) / 1e3),
-                    "plain_call_mean_us": ref.get("mean_us"),
-                    "plain_call_p50_us": ref.get("p50_us"),
-                    "timer_overhead_ns_per_stamp": p["timer"],
-                    "matches_call": p["du"] == 0.0, "max_abs_du_vs_plain": p["du"],
-                    "max_abs_du_reset_vs_fresh": p["reset"]})
-    return out
-
-
 def run(s: Settings, err: IO[str]) -> tuple[dict[str, Any], dict[tuple[str, str], Any]]:
     """Run the benchmark described by ``s``.
 
     Returns:
         The results document and the pooled raw latencies [ns] per (scenario, method).
     """
-    groups = validate(s)
+    groups, skipped = validate(s)
     if s.quick:
         s.apply_quick()
     doc: dict[str, Any] = {"schema": SCHEMA,
                            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                           "command": s.argv, "machine": machine.describe()}
+                           "command": s.argv, "machine": machine.describe(),
+                           "unavailable": skipped}
     doc["config"] = {"scenarios": s.scenarios, "methods": s.methods, "repeat": s.repeat,
                      "quick": s.quick, "pin": s.pin, "gc": s.gc, "min_calls": s.min_calls,
                      "budget_s": s.budget, "warmup": s.warmup,
@@ -268,11 +238,12 @@ def _measure(s: Settings, groups: dict[str, dict[str, list[str]]], doc: dict[str
     for rep in range(s.repeat):
         for key, per_sc in groups.items():
             env_extra = json.loads(key)
+            label = " ".join(f"{k}={v}" for k, v in env_extra.items()) or "main"
             plan = {"kind": "latency", "frozen": frozen, "repeat": rep, "methods": per_sc,
+                    "process": label,
                     "pin": s.pin, "gc": s.gc, "warmup": s.warmup, "min_calls": s.min_calls,
                     "budget": s.budget, "max_steps": doc["config"]["max_steps"],
-                    "accuracy": rep == 0 and not env_extra, "breakdown": not env_extra}
-            label = " ".join(f"{k}={v}" for k, v in env_extra.items()) or "main"
+                    "accuracy": rep == 0 and not env_extra}
             print(f"bench: repeat {rep + 1}/{s.repeat}, {label} process ...", file=err)
             workers.append(_spawn(plan, env_extra, err))
     order: dict[str, list[str]] = {}
@@ -286,7 +257,6 @@ def _measure(s: Settings, groups: dict[str, dict[str, list[str]]], doc: dict[str
     order = {sc: order[sc] for sc in s.scenarios if sc in order}
     doc["results"] = _pool(workers, order)
     doc["targets"] = stats.targets(doc["results"])
-    doc["breakdown"] = _breakdowns(workers, doc["results"])
     doc["workers"] = [{k: w[k] for k in ("repeat", "pid", "affinity", "gc", "env",
                                          "load_before", "load_after", "wall_s",
                                          "timer_overhead_ns", "source_digest")}

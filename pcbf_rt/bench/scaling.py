@@ -1,6 +1,8 @@
 """Scaling benchmark: the filter call's p50/p99 as the QP grows, dense backends against OSQP.
 
-For every axis of :mod:`pcbf_rt.bench.synthetic` and every size, each backend gets a fresh
+For every axis of :mod:`pcbf_rt.bench.synthetic` and every size (by default those within
+:data:`DEFAULT_MAX`; with ``extended`` every size of ``synthetic.SIZES``), each backend gets a
+fresh
 filter, ``warmup`` untimed steps, a reset, and one timed closed-loop replay of ``steps``
 calls (the backends of one size run back to back in one process). Both the whole call and
 the solver's share (``StepRecord.solve_time``: update, solve, refinement re-solves) are
@@ -24,8 +26,14 @@ from pcbf_rt.filter import SafetyFilter
 BACKENDS = ("daqp", "proxsuite", "piqp", "osqp")
 """Dense backends first, then the sparse one."""
 DENSE = ("daqp", "proxsuite", "piqp")
-EXTENDED = {"pieces": (128, 256), "params": (64,), "lmi": (10,)}
-"""Sizes past the issue's ranges, measured with ``extended`` to look further for a crossover."""
+DEFAULT_MAX = {"pieces": 64, "params": 32, "lmi": 8}
+"""The largest size per axis measured by default; the sizes past it are measured with
+``extended`` (to look further for a crossover)."""
+
+
+def sizes_of(axis: str, extended: bool) -> list[int]:
+    """The sizes of ``axis`` a sweep measures (``synthetic.SIZES``, cut at the default max)."""
+    return [s for s in SIZES[axis] if extended or s <= DEFAULT_MAX[axis]]
 
 
 def _replay(flt: SafetyFilter, u_ref: Any, n_x: int, dt: float, steps: int,
@@ -54,9 +62,7 @@ def run_scaling(plan: dict[str, Any]) -> dict[str, Any]:
     steps, warmup = int(plan["steps"]), int(plan["warmup"])
     out = []
     for axis in plan.get("axes", list(AXES)):
-        sizes = list(plan.get("sizes", {}).get(axis, SIZES[axis]))
-        if plan.get("extended"):
-            sizes += [s for s in EXTENDED[axis] if s not in sizes]
+        sizes = list(plan.get("sizes", {}).get(axis, sizes_of(axis, bool(plan.get("extended")))))
         for size in sizes:
             syn = AXES[axis](size)
             filters = {b: SafetyFilter(syn.problem, backend=b, dt=syn.dt)
@@ -70,7 +76,7 @@ def run_scaling(plan: dict[str, Any]) -> dict[str, Any]:
                 bad = _replay(flt, syn.u_ref, syn.n_x, syn.dt, steps, lat, solve)
                 qp = flt.qp
                 out.append({"axis": axis, "size": size, "backend": backend,
-                            "extended": size not in SIZES[axis], "rows": qp.n_rows,
+                            "extended": size > DEFAULT_MAX[axis], "rows": qp.n_rows,
                             "n_z": qp.n_z, "nnz": int(qp.pattern.sum()),
                             "non_optimal": bad, "latencies_ns": lat.tolist(),
                             "solve_ns": solve.astype(np.int64).tolist()})

@@ -1,8 +1,23 @@
-"""The benchmark scenarios: the paper's closed loops, replayed call by call.
+"""The benchmark scenarios: closed loops replayed call by call.
 
-Both examples drive the double integrator ẋ1 = x2, ẋ2 = u. The plant step under a held u is
-exact (x1⁺ = x1 + dt·x2 + ½dt²u, x2⁺ = x2 + dt·u), the same map the stepper's RK4 computes up to
-rounding. Step sizes and horizons are those of the shipped configs (``configs/``).
+=============================  ================================================================
+scenario                       closed loop
+=============================  ================================================================
+``acc_*``                      the paper's three adaptive-cruise scenarios (§4.1), u_ref = 1
+``lmi_double_integrator``      the §4.2 LMI example, u_ref = 0.5 + cos 6t, dt = 0.005
+``leash``                      ``examples/leash.py``: go-to-goal clip(goal − x, −1, 1), goal
+                               (6, 2), 1000 steps, plant x⁺ = x + dt·u
+``unicycle``                   ``examples/unicycle.py``: its go-to-goal reference, x0 = (−3, 0,
+                               0), 4000 steps, plant the model's RK4 step (the filter's
+                               ``predicted_state()``)
+``cbfpy_point_robot``          cbfpy's point-robot obstacle demo (:mod:`pcbf_rt.bench.problems`)
+                               with its PD controller chasing a target that circles partly
+                               outside the box, 2000 steps, exact plant
+=============================  ================================================================
+
+The double-integrator plants step exactly under a held u (x1⁺ = x1 + dt·x2 + ½dt²u,
+x2⁺ = x2 + dt·u), the map the model's RK4 step computes up to rounding. Step sizes and horizons
+of the paper's examples are those of the shipped configs (``configs/``).
 """
 
 from __future__ import annotations
@@ -15,7 +30,10 @@ from typing import Any
 import numpy as np
 
 from pcbf_rt.constraints.base import FloatArray
-from pcbf_rt.problem import Problem
+from pcbf_rt.symbolic import Model
+
+Reference = Callable[[float, FloatArray], FloatArray]
+"""u_ref(t, x) → shape (m,)."""
 
 
 @dataclass(frozen=True)
@@ -23,34 +41,79 @@ class BenchScenario:
     """One closed-loop replay.
 
     Attributes:
-        name: Scenario name (as the shipped config).
-        example: ``"acc"`` (adaptive cruise, §4.1) or ``"lmi"`` (§4.2).
+        name: Scenario name.
+        example: The problem family (``acc``, ``lmi``, ``leash``, ``unicycle``,
+            ``cbfpy_point_robot``), which decides the methods.
         dt: Control period [s].
         steps: Filter calls in one whole replay.
-        problem: Builds the library problem (keyword arguments: the LMI example's
-            ``make_problem`` settings, e.g. ``predict=False``).
-        u_ref: Reference input u_ref(t).
-        leader: Leader position d(t) written as a plain function (adaptive cruise only),
-            for the hand-written methods; equal to the library signal's value.
+        problem: Builds the library's symbolic model (keyword arguments: the LMI example's
+            ``make_model`` settings, e.g. ``predict=False``).
+        u_ref: Reference input u_ref(t, x), shape (m,).
+        x0: Initial state, shape (n,).
+        plant: One plant step x⁺ = plant(x, u) under a held u.
+        predicted: Step the plant with the method's own x̂⁺ (``predicted_state()``, the
+            model's RK4 step) where the method has one; ``plant`` is the same map otherwise.
+        feedback: Whether u_ref reads x (else it is computed for every step before timing).
+        measured: The measured inputs w(t) passed to every call, if the model has any.
+        leader: Leader position d(t) as a plain function (adaptive cruise only), for the
+            hand-written methods; equal to the library signal's value.
     """
 
     name: str
     example: str
     dt: float
     steps: int
-    problem: Callable[..., Problem]
-    u_ref: Callable[[float], float]
+    problem: Callable[..., Model]
+    u_ref: Reference
+    x0: tuple[float, ...]
+    plant: Callable[[FloatArray, FloatArray], FloatArray]
+    predicted: bool = False
+    feedback: bool = False
+    measured: Callable[[float], FloatArray] | None = None
     leader: Callable[[float], float] | None = None
 
-    def references(self, steps: int | None = None) -> list[FloatArray]:
-        """u_ref at every step as shape-(1,) arrays (computed before timing)."""
-        n = self.steps if steps is None else steps
-        return [np.array([self.u_ref(i * self.dt)]) for i in range(n)]
+    @property
+    def n_u(self) -> int:
+        """Number of inputs."""
+        return int(np.asarray(self.u_ref(0.0, np.array(self.x0))).size)
 
-    def plant(self, x: FloatArray, u: float) -> FloatArray:
-        """Exact one-step map of the double integrator under held ``u``."""
-        dt = self.dt
-        return np.array([x[0] + x[1] * dt + 0.5 * u * dt * dt, x[1] + u * dt])
+    def references(self, steps: int | None = None) -> list[FloatArray] | None:
+        """u_ref at every step (None for a feedback reference, computed in the loop)."""
+        if self.feedback:
+            return None
+        n = self.steps if steps is None else steps
+        x0 = np.array(self.x0)
+        return [np.asarray(self.u_ref(i * self.dt, x0), dtype=np.float64) for i in range(n)]
+
+    def inputs(self, steps: int | None = None) -> list[FloatArray] | None:
+        """The measured inputs w at every step (None without measured inputs)."""
+        if self.measured is None:
+            return None
+        n = self.steps if steps is None else steps
+        return [np.asarray(self.measured(i * self.dt), dtype=np.float64) for i in range(n)]
+
+
+def double_integrator(dt: float) -> Callable[[FloatArray, FloatArray], FloatArray]:
+    """The exact one-step map of ẋ1 = x2, ẋ2 = u (scalar u) under held u."""
+    def plant(x: FloatArray, u: FloatArray) -> FloatArray:
+        a = float(u[0])
+        return np.array([x[0] + x[1] * dt + 0.5 * a * dt * dt, x[1] + a * dt])
+
+    return plant
+
+
+def point_mass(dt: float) -> Callable[[FloatArray, FloatArray], FloatArray]:
+    """The exact one-step map of the 3-D double integrator p̈ = u under held u."""
+    def plant(x: FloatArray, u: FloatArray) -> FloatArray:
+        p, v = x[:3], x[3:]
+        return np.concatenate([p + dt * v + 0.5 * dt * dt * u, v + dt * u])
+
+    return plant
+
+
+def _constant(value: float) -> Reference:
+    ref = np.array([value])
+    return lambda t, x: ref
 
 
 def _acc(name: str, leader: Callable[[float], float]) -> BenchScenario:
@@ -58,21 +121,55 @@ def _acc(name: str, leader: Callable[[float], float]) -> BenchScenario:
 
     sc = acc.SCENARIOS[name]
 
-    def problem() -> Problem:
-        return acc.make_problem(sc.leader)
+    def problem() -> Model:
+        return acc.make_model(sc.leader)
 
     return BenchScenario(f"acc_{name}", "acc", 0.01, round(sc.horizon / 0.01), problem,
-                         lambda t: 1.0, leader)
+                         _constant(1.0), sc.x0, double_integrator(0.01), leader=leader)
 
 
 def _lmi() -> BenchScenario:
     from pcbf_rt.models import lmi
 
-    def problem(**kw: Any) -> Problem:
-        return lmi.make_problem(**kw)
+    def problem(**kw: Any) -> Model:
+        return lmi.make_model(**kw)
+
+    def u_ref(t: float, x: FloatArray) -> FloatArray:
+        return np.array([0.5 + math.cos(6.0 * t)])
 
     return BenchScenario("lmi_double_integrator", "lmi", 0.005, round(lmi.HORIZON / 0.005),
-                         problem, lambda t: 0.5 + math.cos(6.0 * t))
+                         problem, u_ref, lmi.X0, double_integrator(0.005))
+
+
+def _leash() -> BenchScenario:
+    from pcbf_rt.bench import problems
+
+    def plant(x: FloatArray, u: FloatArray) -> FloatArray:
+        return x + 0.01 * u
+
+    return BenchScenario("leash", "leash", 0.01, 1000, problems.leash_model,
+                         problems.leash_reference, (0.0, 0.0), plant, feedback=True)
+
+
+def _unicycle() -> BenchScenario:
+    from pcbf_rt.bench import hand_examples, problems
+
+    def plant(x: FloatArray, u: FloatArray) -> FloatArray:
+        return np.array(hand_examples.unicycle_rk4(tuple(x.tolist()), float(u[0]),
+                                                   float(u[1]), 0.01))
+
+    return BenchScenario("unicycle", "unicycle", 0.01, 4000, problems.unicycle_model,
+                         problems.unicycle_reference, (-3.0, 0.0, 0.0), plant,
+                         predicted=True, feedback=True)
+
+
+def _point_robot() -> BenchScenario:
+    from pcbf_rt.bench import problems
+
+    w = np.array(problems.OBSTACLE)
+    return BenchScenario("cbfpy_point_robot", "cbfpy_point_robot", 0.01, 2000,
+                         problems.point_robot_model, problems.point_robot_reference,
+                         (0.0,) * 6, point_mass(0.01), feedback=True, measured=lambda t: w)
 
 
 def _stopped(t: float) -> float:
@@ -88,12 +185,12 @@ def _sudden_stop(t: float) -> float:
 
 
 def all_scenarios() -> dict[str, BenchScenario]:
-    """Every benchmark scenario by name (the three §4.1 scenarios and the §4.2 one)."""
+    """Every benchmark scenario by name (module doc)."""
     out = [_acc("stopped_leader", _stopped), _acc("constant_speed_leader", _constant_speed),
-           _acc("sudden_stop", _sudden_stop), _lmi()]
+           _acc("sudden_stop", _sudden_stop), _lmi(), _leash(), _unicycle(), _point_robot()]
     return {s.name: s for s in out}
 
 
 SCENARIO_NAMES = ("acc_stopped_leader", "acc_constant_speed_leader", "acc_sudden_stop",
-                  "lmi_double_integrator")
+                  "lmi_double_integrator", "leash", "unicycle", "cbfpy_point_robot")
 """Names accepted by ``--scenario``."""
