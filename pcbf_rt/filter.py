@@ -13,6 +13,8 @@ with its refinement and sample-exact rounds (:mod:`pcbf_rt.stepsolve`); the guar
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -58,6 +60,7 @@ class SafetyFilter(FilterParts):
         max_refine_rounds: int | None = None,
         fallback_backend: str = "daqp",
         deadline: float | None = None,
+        clock: Callable[[], float] = time.perf_counter,
     ) -> None:
         """Compile ``problem`` and set the backend up once.
 
@@ -86,6 +89,8 @@ class SafetyFilter(FilterParts):
             deadline: Per-call solver time budget [s]; a call whose solves take longer is
                 reported (``StepRecord.deadline_missed``). Solvers that support a time
                 limit (DAQP, OSQP) also get it, unless ``solver_options`` sets one.
+            clock: Time source of ``solve_time`` and the deadline, in [s]
+                (``time.perf_counter``; a test injects its own).
 
         Raises:
             ProblemError: For an invalid problem, dt, policy, or γ·dt > 1.
@@ -113,7 +118,7 @@ class SafetyFilter(FilterParts):
         else:
             self.backend, self.backend_name = make_backend(backend, solver_options), backend
         compile_parts(self, problem, solver_options, fallback_backend, max_refine_rounds,
-                      guard, sample_exact)
+                      guard, sample_exact, clock)
         self.engine = "python: the reference engine"
         self._k0 = self._check_k(self.layout.k0 if k0 is None else k0, "k0")
         self.reset(self._k0)
@@ -210,7 +215,9 @@ class SafetyFilter(FilterParts):
             self._se.carry()
         if self._lmi is not None:
             self._lmi.report(self._reports, self._kdot)
-        status = solver.status if safe and k_ok else StepStatus.UNSAFE
+        status = solver.status
+        if status is StepStatus.OPTIMAL and not (safe and k_ok):
+            status = StepStatus.UNSAFE  # never "optimal" outside the safe set
         error = solver.error if k_ok else self._guard_text(solver.error)
         missed = solver.missed or solver.solve_time > self.deadline
         data = self._snap.copy()

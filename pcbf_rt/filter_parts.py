@@ -12,6 +12,7 @@ a reset).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -240,7 +241,8 @@ def _outputs(layout: ModelLayout, qp: CompiledQP | None, lmi: LmiRows | None = N
 
 
 def compile_parts(flt: Any, problem: Any, options: SolverOptions | None, fallback_backend: str,
-                  max_rounds: int | None, guard: bool, sample_exact: bool) -> None:
+                  max_rounds: int | None, guard: bool, sample_exact: bool,
+                  clock: Callable[[], float]) -> None:
     """Compile ``problem`` into ``flt``'s parts (module doc).
 
     Raises:
@@ -304,5 +306,5 @@ def compile_parts(flt: Any, problem: Any, options: SolverOptions | None, fallbac
                             np.arange(inputs.start, inputs.stop))
     rounds = default_rounds(lmi, flt._se) if max_rounds is None else int(max_rounds)
     flt._solver = StepSolver(flt.backend, flt.fallback, z, L.n_u, lmi, flt._se,
-                             flt._eval_next, rounds)
+                             flt._eval_next, rounds, clock)
     flt._qp_initial = (qp.A.copy(), qp.lo.copy(), qp.hi.copy(), qp.q.copy())

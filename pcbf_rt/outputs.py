@@ -129,7 +129,7 @@ class SummaryBuilder:
         self.min_rho: dict[str, float] = {}
         self.violations: dict[str, int] = {}
         self.counts: dict[str, int] = {}
-        self.unsafe_samples = 0
+        self.unsafe_samples = self.unsafe_steps = 0
         self.max_slack = 0.0
         self.backtracks = self.misses = self.rounds = 0
         self._solve: list[np.ndarray] = []
@@ -153,6 +153,8 @@ class SummaryBuilder:
         for s in traj.status[:n]:
             self.counts[s] = self.counts.get(s, 0) + 1
         self.unsafe_samples += int(np.sum(~traj.safe))
+        status = np.array(traj.status[:n], dtype=object)
+        self.unsafe_steps += int(np.sum((status == "unsafe") | ~traj.safe[:n]))
         if n:
             self.max_slack = max(self.max_slack, float(np.max(traj.slack[:n])))
         self.backtracks += int(np.sum(traj.guard_scale[:n] < 1.0))
@@ -184,7 +186,7 @@ class SummaryBuilder:
             "min_pieces": {k: _finite(v) for k, v in self.min_pieces.items()},
             "min_rho": {k: _finite(v) for k, v in self.min_rho.items()},
             "violations": self.violations,
-            "unsafe_steps": self.counts.get("unsafe", 0),
+            "unsafe_steps": self.unsafe_steps,
             "unsafe_samples": self.unsafe_samples,
             "status_counts": self.counts,
             "max_slack": self.max_slack,

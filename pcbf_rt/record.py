@@ -19,9 +19,10 @@ class StepStatus(enum.Enum):
     HOLD = "hold"
     """The PCBF-QP failed; k̇ = 0 and the input maximising the barrier rate over U was used."""
     UNSAFE = "unsafe"
-    """The sample (x(t), k(t)) is outside the safe set (h, some ρ_i or λ_min R_l below
-    −safe_tol), or no parameter step keeps k⁺ inside it: the guarantee is lost here. The
-    record's ``qp_status`` says how the QP went."""
+    """The PCBF-QP was solved, but the sample (x(t), k(t)) is outside the safe set (h, some
+    ρ_i or λ_min R_l below −safe_tol), or no parameter step keeps k⁺ inside it: the guarantee
+    is lost here. (A relaxed or hold step keeps its status; its ``safe`` flag says whether
+    its sample was inside.)"""
 
 
 class InfeasiblePolicy(enum.Enum):

@@ -22,9 +22,6 @@ from pcbf_rt.fallback import Fallback
 from pcbf_rt.record import StepStatus
 from pcbf_rt.sampled import ROUNDS, SampleExact
 
-_clock = time.perf_counter
-
-
 class StepSolver:
     """The solve loop of one filter (module doc).
 
@@ -44,7 +41,8 @@ class StepSolver:
 
     def __init__(self, backend: Backend, fallback: Fallback, z: FloatArray, n_u: int,
                  lmi: LmiRows | None, sample_exact: SampleExact | None,
-                 evaluate_next: Callable[[], None], max_rounds: int) -> None:
+                 evaluate_next: Callable[[], None], max_rounds: int,
+                 clock: Callable[[], float] = time.perf_counter) -> None:
         """Bind the parts.
 
         Args:
@@ -56,10 +54,12 @@ class StepSolver:
             sample_exact: The sample-exact margins, if any row is checked.
             evaluate_next: Evaluates the one-step outputs at ``z``.
             max_rounds: Most re-solves per step (refinement and sample-exact together).
+            clock: Time source of ``solve_time`` [s] (tests inject one).
         """
         self.backend, self.fallback, self.z = backend, fallback, z
         self.lmi, self.se, self._next = lmi, sample_exact, evaluate_next
         self.max_rounds = max_rounds
+        self._clock = clock
         self._kdot = z[n_u:]
         self._refining = lmi is not None or sample_exact is not None
         self.status, self.qp_status = StepStatus.OPTIMAL, QpStatus.SOLVED
@@ -77,7 +77,7 @@ class StepSolver:
             InfeasibleError: The policy is ``raise`` and the QP failed.
         """
         backend, lmi, se = self.backend, self.lmi, self.se
-        t0 = _clock()
+        t0 = self._clock()
         fresh = False
         solves = 1
         status = backend.solve(not self._refining)
@@ -113,7 +113,7 @@ class StepSolver:
             solves += 1
             fresh = False
         self.iterations, self.solves, self.fresh = iterations, solves, fresh
-        self.solve_time = _clock() - t0
+        self.solve_time = self._clock() - t0
 
 
 def default_rounds(lmi: LmiRows | None, sample_exact: SampleExact | None) -> int:

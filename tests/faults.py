@@ -15,14 +15,25 @@ import numpy as np
 from pcbf_rt.backends.base import Backend, QpStatus, make_backend
 
 
+class FakeClock:
+    """A clock that only moves when told to (for deadline tests independent of load)."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
 class FaultyBackend(Backend):
     """FAULT INJECTION: delegates to ``inner`` except on ``fail_at`` solve indices."""
 
-    def __init__(self, inner: str, fail_at: set[int], mode: str, sleep: float = 0.005) -> None:
+    def __init__(self, inner: str, fail_at: set[int], mode: str, sleep: float = 0.005,
+                 clock: FakeClock | None = None) -> None:
         self.inner = make_backend(inner)
         super().__init__(self.inner.options)
         self.name = f"faulty:{inner}"
-        self.fail_at, self.mode, self.sleep = fail_at, mode, sleep
+        self.fail_at, self.mode, self.sleep, self.clock = fail_at, mode, sleep, clock
         self.calls = 0
         self.resets = 0
 
@@ -36,8 +47,11 @@ class FaultyBackend(Backend):
             raise RuntimeError("injected solver crash")
         if fault and self.mode == "status":
             return QpStatus.ERROR
-        if fault and self.mode == "slow":
-            time.sleep(self.sleep)
+        if fault and self.mode == "slow":  # on an injected clock if there is one
+            if self.clock is not None:
+                self.clock.now += self.sleep
+            else:
+                time.sleep(self.sleep)
         status = self.inner.solve()
         self.iterations = self.inner.iterations
         self.z[:] = self.inner.z

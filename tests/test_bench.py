@@ -1,7 +1,8 @@
 """The benchmark harness runs on a tiny case and writes well-formed output (no timing asserts).
 
-Also: the hand-written floor solves the same QP as the library (same u along whole replays),
-and the instrumented replica of ``SafetyFilter.__call__`` behaves like the real call.
+Also: every hand-written floor solves the same QPs as the library (same u along whole
+replays), the benchmark's models are the shipped examples', and cbfpy's filter agrees with the
+library on the point-robot demo.
 """
 
 from __future__ import annotations
@@ -14,8 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pcbf_rt.bench import breakdown, measure, methods, scenarios, stats
-from pcbf_rt.filter import PHASES
+from pcbf_rt.bench import measure, methods, scenarios, stats
 
 ROOT = Path(__file__).resolve().parents[1]
 FIELDS = {"scenario": str, "method": str, "n": int, "p50_us": float, "p90_us": float,
@@ -44,7 +44,6 @@ def _check_document(doc: dict, expected: set[tuple[str, str]]) -> None:
         assert 0.0 <= r["miss_1khz"] <= r["miss_10khz"] <= 1.0
         assert r["failures"] == 0
     assert doc["targets"] and all(t["limit"] > 0 for t in doc["targets"])
-    assert doc["breakdown"] and all(b["matches_call"] for b in doc["breakdown"])
     assert isinstance(doc["code"]["consistent"], bool) and doc["code"]["source_digests"]
 
 
@@ -60,12 +59,13 @@ def _check_markdown(text: str, expected: set[tuple[str, str]]) -> None:
 
 def test_cli_tiny_run_writes_json_and_markdown(tmp_path: Path) -> None:
     js, md = tmp_path / "r.json", tmp_path / "r.md"
-    _run([sys.executable, "-m", "pcbf_rt", "bench", "--quick", "--scenario", "acc_sudden_stop",
-          "lmi_double_integrator", "--method", "pcbf_rt:daqp", "floor:daqp", "qpsolvers:daqp",
-          "--alloc", "--alloc-calls", "1500", "--json", str(js), "--markdown", str(md)],
-         tmp_path)
+    run = _run([sys.executable, "-m", "pcbf_rt", "bench", "--quick", "--scenario",
+                "acc_sudden_stop", "lmi_double_integrator", "leash", "--method", "pcbf_rt:daqp",
+                "floor:daqp", "qpsolvers:daqp", "--alloc", "--alloc-calls", "1500", "--json",
+                str(js), "--markdown", str(md)], tmp_path)
     expected = {(sc, m) for sc in ("acc_sudden_stop", "lmi_double_integrator")
                 for m in ("pcbf_rt:daqp", "floor:daqp", "qpsolvers:daqp")}
+    expected |= {("leash", "pcbf_rt:daqp"), ("leash", "floor:daqp")}
     doc = json.loads(js.read_text())
     _check_document(doc, expected)
     assert doc["config"]["quick"] is True
@@ -73,7 +73,13 @@ def test_cli_tiny_run_writes_json_and_markdown(tmp_path: Path) -> None:
                                                      "lmi_double_integrator"}
     for a in doc["alloc"]:
         assert a["calls"] == 1500 and isinstance(a["growth_bytes"], int)
-    _check_markdown(md.read_text(), expected)
+    text = md.read_text()
+    _check_markdown(text, expected)
+    assert "truncated to 300 steps" in text and "at least 0 calls" not in text
+    # stdout: a short table (a line per scenario and per method, the files written)
+    lines = run.stdout.strip().splitlines()
+    assert len(lines) <= 3 + len(expected) + 2, run.stdout
+    assert "p50/floor" in run.stdout and "| method |" not in run.stdout
 
 
 def test_script_tiny_run_writes_results_folder_with_scaling(tmp_path: Path) -> None:
@@ -86,6 +92,7 @@ def test_script_tiny_run_writes_results_folder_with_scaling(tmp_path: Path) -> N
     files = sorted(p.name for p in out.iterdir())
     assert len(files) == 4, files
     stem = next(f for f in files if f.endswith(".json")).removesuffix(".json")
+    assert stem.endswith("-quick")
     assert {f"{stem}.json", f"{stem}.md", f"{stem}-latency.png", f"{stem}-scaling.png"} \
         == set(files)
     doc = json.loads((out / f"{stem}.json").read_text())
@@ -94,7 +101,16 @@ def test_script_tiny_run_writes_results_folder_with_scaling(tmp_path: Path) -> N
     axes = {r["axis"] for r in doc["scaling"]}
     assert axes == {"pieces", "params", "lmi"}
     assert set(doc["crossover"]["p50_us"]) == axes
-    assert "## Scaling" in run.stdout
+    assert "## Scaling" in (out / f"{stem}.md").read_text()
+    assert "scaling:" in run.stdout and "## Scaling" not in run.stdout
+
+
+def test_without_output_options_the_results_go_to_the_default_folder(tmp_path: Path) -> None:
+    run = _run([sys.executable, "-m", "pcbf_rt", "bench", "--quick", "--scenario", "leash",
+                "--method", "floor:daqp"], tmp_path)
+    written = sorted((tmp_path / "bench-results").iterdir())
+    assert [p.suffix for p in written] == [".json", ".md"], written
+    assert all(f"wrote {p.relative_to(tmp_path)}" in run.stdout for p in written)
 
 
 def test_bad_names_are_usage_errors(tmp_path: Path) -> None:
@@ -103,47 +119,140 @@ def test_bad_names_are_usage_errors(tmp_path: Path) -> None:
     assert out.returncode == 2 and "allowed:" in out.stderr
 
 
+def _replay(name: str, sc: scenarios.BenchScenario) -> np.ndarray:
+    m = methods.make(name, sc)
+    lat, u = np.zeros(sc.steps, dtype=np.int64), np.zeros((sc.steps, sc.n_u))
+    assert measure.replay(m, sc, sc.references(), sc.steps, lat, u, sc.inputs()) == (0, 0)
+    return u
+
+
 @pytest.mark.parametrize(("name", "variant"), [*((n, "") for n in scenarios.SCENARIO_NAMES),
                                                ("lmi_double_integrator", ":nopredict")])
 def test_floor_solves_the_same_qp_as_the_library(name: str, variant: str) -> None:
     """floor:daqp and pcbf_rt:daqp (each also without the LMI's predicted cut) give the same
-    u at every step of a whole replay, 1e-9 (measured ≤ 2.1e-13: the same QPs, rounding of
-    rows computed in a different order); the two LMI variants are different algorithms (their
-    u differ by more than 1e-9 somewhere)."""
+    u at every step of a whole replay, 1e-9 (measured ≤ 2.1e-13 on the paper's examples, ≤ 3e-14
+    on the others: the same QPs, rounding of rows computed in a different order); the two LMI
+    variants are different algorithms (their u differ by more than 1e-9 somewhere)."""
     sc = scenarios.all_scenarios()[name]
-    refs = sc.references()
-    us = {}
-    for method in (f"pcbf_rt:daqp{variant}", f"floor:daqp{variant}"):
-        m = methods.make(method, sc)
-        lat, u = np.zeros(sc.steps, dtype=np.int64), np.zeros(sc.steps)
-        assert measure.replay(m, sc, refs, sc.steps, lat, u) == (0, 0)
-        us[method] = u
-    lib, floor = us[f"pcbf_rt:daqp{variant}"], us[f"floor:daqp{variant}"]
+    lib, floor = _replay(f"pcbf_rt:daqp{variant}", sc), _replay(f"floor:daqp{variant}", sc)
     assert np.max(np.abs(lib - floor)) <= 1e-9
     if variant:
-        m = methods.make("pcbf_rt:daqp", sc)
-        lat, u = np.zeros(sc.steps, dtype=np.int64), np.zeros(sc.steps)
-        assert measure.replay(m, sc, refs, sc.steps, lat, u) == (0, 0)
-        assert np.max(np.abs(u - lib)) > 1e-9
+        assert np.max(np.abs(_replay("pcbf_rt:daqp", sc) - lib)) > 1e-9
 
 
-def test_breakdown_stamps_every_phase_without_changing_the_call() -> None:
-    sc = scenarios.all_scenarios()["lmi_double_integrator"]
-    refs = sc.references(120)
-    plain, replica = methods.make("pcbf_rt:daqp", sc), methods.make("pcbf_rt:daqp", sc)
-    assert plain.filter is not None and replica.filter is not None
-    step, samples = breakdown.segment_samples(replica.filter)
-    replica.step = step
-    u1, u2 = np.zeros(120), np.zeros(120)
-    lat = np.zeros(120, dtype=np.int64)
-    measure.replay(plain, sc, refs, 120, lat, u1)
-    measure.replay(replica, sc, refs, 120, lat, u2)
-    assert np.array_equal(u1, u2)
-    assert all(len(col) == 120 for col in samples.values())
-    assert set(samples) == {"total", *PHASES}
-    parts = np.sum([samples[p] for p in PHASES], axis=0)
-    assert np.array_equal(parts, samples["total"])  # the phases tile the call
-    assert min(samples["solver"]) > 0 and min(samples["rows"]) > 0
+def test_sample_exact_rounds_are_exercised_and_mirrored() -> None:
+    """The unicycle replay tightens rows (re-solves) on some steps, so the floor's agreement
+    above covers the margins, their carry and the extra solves, not only the first solve."""
+    sc = scenarios.all_scenarios()["unicycle"]
+    m = methods.make("pcbf_rt:daqp", sc)
+    assert m.filter is not None
+    lat, u = np.zeros(sc.steps, dtype=np.int64), np.zeros((sc.steps, sc.n_u))
+    rounds = 0
+    x = np.array(sc.x0)
+    for i in range(sc.steps):
+        t = i * sc.dt
+        m.filter(x, sc.u_ref(t, x), t)
+        assert m.filter.last is not None
+        rounds += m.filter.last.rounds
+        x = m.filter.predicted_state()
+    assert rounds > 0
+
+
+def _example(name: str) -> dict:
+    import runpy
+
+    return runpy.run_path(str(ROOT / "examples" / f"{name}.py"), run_name=f"example_{name}")
+
+
+def test_the_leash_scenario_is_the_readme_example(capsys: pytest.CaptureFixture[str]) -> None:
+    """examples/leash.py's loop (its globals after running) against the scenario's replay."""
+    ns = _example("leash")
+    capsys.readouterr()
+    sc = scenarios.all_scenarios()["leash"]
+    m = methods.make("pcbf_rt:daqp", sc)
+    lat, u = np.zeros(sc.steps, dtype=np.int64), np.zeros((sc.steps, 2))
+    measure.replay(m, sc, None, sc.steps, lat, u)
+    assert m.filter is not None
+    assert np.array_equal(m.filter.k, ns["flt"].k)
+    assert np.array_equal(u[-1], ns["u_safe"])
+
+
+def test_the_unicycle_scenario_is_the_example() -> None:
+    ns = _example("unicycle")
+    sc = scenarios.all_scenarios()["unicycle"]
+    x = np.array([0.3, -1.4, 0.7])
+    for t in (0.0, 3.3, 12.5):
+        assert np.array_equal(sc.u_ref(t, x), ns["goal_reference"](t, x))
+    ours = methods.make("pcbf_rt:daqp", sc).filter
+    theirs = methods._library("pcbf_rt:daqp", type(ours)(ns["model"](), dt=sc.dt)).filter
+    assert ours is not None and theirs is not None
+    for i in range(300):
+        t = i * sc.dt
+        u1, u2 = ours(x, sc.u_ref(t, x), t), theirs(x, sc.u_ref(t, x), t)
+        assert np.array_equal(u1, u2)
+        x = ours.predicted_state()
+
+
+def test_cbfpy_agrees_with_the_library_on_the_point_robot_demo(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """cbfpy's own filter and pcbf_rt's on a few thousand states: the replay's and random ones
+    in and around the box (robot at rest or moving, the obstacle anywhere outside the robot;
+    states where the CBF-QP is infeasible are drawn again).
+    cbfpy runs in a child process with the environment its demos set (64-bit JAX)."""
+    from pcbf_rt.bench.hand_point_robot import CBFPY_ENV
+
+    for key, value in CBFPY_ENV.items():  # cbfpy warns on import without them
+        monkeypatch.setenv(key, value)
+    pytest.importorskip("cbfpy", reason="cbfpy is not installed (pip install 'pcbf_rt[peers]')")
+    code = """
+import numpy as np
+from pcbf_rt import SafetyFilter
+from pcbf_rt.bench import problems, scenarios
+from pcbf_rt.bench.hand_point_robot import CbfpyFilter
+sc = scenarios.all_scenarios()["cbfpy_point_robot"]
+cbf = CbfpyFilter()
+rng = np.random.default_rng(0)
+worst, n, x = 0.0, 0, np.zeros(6)
+flt = SafetyFilter(problems.point_robot_model(), dt=sc.dt)
+w0 = np.array(problems.OBSTACLE)
+for i in range(1000):
+    t = i * sc.dt
+    ur = sc.u_ref(t, x)
+    u = flt(x, ur, t, w0).copy()
+    worst = max(worst, float(np.max(np.abs(u - cbf.step(x, ur, t, w0)))))
+    x, n = sc.plant(x, u), n + 1
+while n < 3000:
+    x = np.concatenate([rng.uniform(-1.1, 1.1, 3), rng.uniform(-1.5, 1.5, 3)])
+    w = np.concatenate([rng.uniform(-2.0, 2.0, 3), rng.uniform(-1.0, 1.0, 3)])
+    if np.linalg.norm(x[:3] - w[:3]) < 0.3:
+        continue
+    ur = rng.uniform(-3.0, 3.0, 3)
+    flt.reset()
+    u = flt(x, ur, 0.0, w).copy()
+    if flt.last.qp_status.value != "solved":  # an infeasible CBF-QP: nothing to compare
+        continue
+    worst = max(worst, float(np.max(np.abs(u - cbf.step(x, ur, 0.0, w)))))
+    n += 1
+print(n, worst)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    n, worst = out.stdout.split()
+    assert int(n) == 3000 and float(worst) <= 1e-6, out.stdout
+
+
+def test_a_method_that_cannot_run_is_reported_not_timed(monkeypatch: pytest.MonkeyPatch
+                                                        ) -> None:
+    from pcbf_rt.bench import hand_point_robot, runner
+
+    monkeypatch.setattr(hand_point_robot, "cbfpy_missing", lambda: "cbfpy is not installed")
+    groups, skipped = runner.validate(runner.Settings(scenarios=["cbfpy_point_robot"]))
+    assert skipped == [{"scenario": "cbfpy_point_robot", "method": "cbfpy",
+                        "reason": "cbfpy is not installed"}]
+    assert all("cbfpy" not in ms for per in groups.values() for ms in per.values())
+    with pytest.raises(runner.BenchError, match="cannot run here"):
+        runner.validate(runner.Settings(scenarios=["cbfpy_point_robot"], methods=["cbfpy"]))
 
 
 def test_summarize_percentiles_and_misses() -> None:

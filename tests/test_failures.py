@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import BACKENDS
-from faults import FaultyBackend
+from faults import FakeClock, FaultyBackend
 
 from pcbf_rt import (
     InputPolytope,
@@ -22,7 +22,6 @@ from pcbf_rt import (
 )
 from pcbf_rt.backends import QpStatus
 from pcbf_rt.models import acc
-from pcbf_rt.stepper import rk4_step
 
 FAULT_STEPS = {150, 400, 401, 700, 1050}  # includes two in a row and one near the final stop
 
@@ -44,6 +43,7 @@ def test_hold_policy_applies_the_best_braking_input_with_frozen_parameter() -> N
     u = flt([3.0], [1.0], 0.0)
     rec = flt.last
     assert rec.status is StepStatus.HOLD and rec.qp_status is QpStatus.INFEASIBLE
+    assert not rec.safe  # x = 3 is outside D_h(k) = {x ≤ 2}
     assert u[0] == pytest.approx(-1.0) and np.array_equal(rec.kdot, [0.0])
     # best rate −u − α(h) + ... : row −u ≥ 10 at u = −1 falls short by 9
     assert rec.slack == pytest.approx(9.0)
@@ -55,14 +55,18 @@ def test_fallback_recovers_from_outside_the_safe_set(policy: str) -> None:
     # x = 3, k = 2: h = −1 and the row needs u ≤ −2, infeasible until h ≥ −½
     flt = SafetyFilter(_wall_problem(alpha=2.0), dt=0.01, infeasible=policy)
     x = np.array([3.0])
-    statuses, hs = [], []
+    statuses, hs, qp = [], [], []
     for i in range(300):
         u = flt(x, [1.0], i * 0.01)
         statuses.append(flt.last.status)
+        qp.append(flt.last.qp_status)
         hs.append(flt.last.h)
         x = x + 0.01 * u
-    assert statuses[0] is not StepStatus.OPTIMAL  # started outside D_h(k)
-    assert statuses[-1] is StepStatus.OPTIMAL  # the QP became feasible again
+    fallback = StepStatus.RELAXED if policy == "slack" else StepStatus.HOLD
+    assert statuses[0] is fallback  # started outside D_h(k), where the QP is infeasible
+    # the QP becomes feasible again, but the samples stay outside D_h(k) (h < 0): reported
+    assert qp[-1] is QpStatus.SOLVED and statuses[-1] is StepStatus.UNSAFE
+    assert StepStatus.OPTIMAL not in statuses
     # h recovers monotonically; once feasible, ḣ ≥ −α·h (α = 2) lets it approach 0 like
     # −½·e^{−2(t − ½)}: −3.4e-3 at t = 3 s
     assert np.all(np.diff(hs) > 0) and -4e-3 <= hs[-1] < 0.0
@@ -70,15 +74,13 @@ def test_fallback_recovers_from_outside_the_safe_set(policy: str) -> None:
 
 def _run_with_faults(backend, steps: int = 1500):
     sc = acc.SCENARIOS["sudden_stop"]
-    problem = acc.make_problem(sc.leader)
-    flt = SafetyFilter(problem, backend=backend, dt=0.01)
+    flt = SafetyFilter(acc.make_model(sc.leader), backend=backend, dt=0.01)
     x = np.array(sc.x0)
     recs = []
     for i in range(steps):
-        t = i * 0.01
-        u = flt(x, [1.0], t)
+        flt(x, [1.0], i * 0.01)
         recs.append(flt.last)
-        x = rk4_step(lambda t, x, u: problem.xdot(x, u), t, x, u, 0.01)
+        x = flt.predicted_state()
     return sc, flt, recs
 
 
@@ -104,24 +106,29 @@ def test_solver_faults_fall_back_and_never_poison_later_steps(backend: str, mode
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_deadline_misses_are_reported(backend: str) -> None:
-    """FAULT INJECTION: a solve made slow (5 ms) against a 1 ms per-call deadline."""
-    faulty = FaultyBackend(backend, {11}, "slow", sleep=0.005)
+    """FAULT INJECTION: one solve takes 5 ms against a 1 ms per-call deadline, on an injected
+    clock (only that solve advances it), so the count does not depend on the machine's load."""
+    clock = FakeClock()
+    faulty = FaultyBackend(backend, {11}, "slow", sleep=0.005, clock=clock)
     sc = acc.SCENARIOS["sudden_stop"]
-    flt = SafetyFilter(acc.make_problem(sc.leader), backend=faulty, dt=0.01, deadline=1e-3)
+    flt = SafetyFilter(acc.make_model(sc.leader), backend=faulty, dt=0.01, deadline=1e-3,
+                       clock=clock)
     x = np.array(sc.x0)
-    missed = []
+    missed, times = [], []
     for i in range(20):
-        u = flt(x, [1.0], i * 0.01)
+        flt(x, [1.0], i * 0.01)
         missed.append(flt.last.deadline_missed)
-        x = rk4_step(lambda t, x, u: flt.problem.xdot(x, u), i * 0.01, x, u, 0.01)
+        times.append(flt.last.solve_time)
+        x = flt.predicted_state()
     assert missed[10] and sum(missed) == 1
+    assert times[10] == pytest.approx(0.005) and sum(times) == pytest.approx(0.005)
 
 
 def test_iteration_budget_miss_is_reported_and_falls_back() -> None:
     from pcbf_rt import SolverOptions
 
     sc = acc.SCENARIOS["sudden_stop"]
-    flt = SafetyFilter(acc.make_problem(sc.leader), backend="osqp", dt=0.01,
+    flt = SafetyFilter(acc.make_model(sc.leader), backend="osqp", dt=0.01,
                        solver_options=SolverOptions(max_iter=1))
     flt([0.0, 0.0], [1.0], 0.0)
     rec = flt.last
@@ -130,8 +137,9 @@ def test_iteration_budget_miss_is_reported_and_falls_back() -> None:
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_faults_in_user_inputs_and_functions_leave_the_loop_safe(backend: str) -> None:
-    """FAULT INJECTION: NaN in x and a leader signal that throws on chosen steps.
+def test_faults_in_measurements_leave_the_loop_safe(backend: str) -> None:
+    """FAULT INJECTION: corrupted measurements of the causal cruise (NaN in x, a NaN range,
+    a negative range rate, which the model declares impossible) on chosen steps.
 
     The loop does what a zero-order-hold actuator does on a dropped sample: it keeps the
     previous input for that step. Every failed call must raise the library's error without
@@ -140,43 +148,38 @@ def test_faults_in_user_inputs_and_functions_leave_the_loop_safe(backend: str) -
     (a held input is not filtered for that step, so h may dip meanwhile).
     """
     sc = acc.SCENARIOS["stopped_leader"]
-    problem = acc.make_problem(sc.leader)
-    leader = problem.rho[0]
-    good_value = leader.leader.value
-    calls = {"n": 0}
-
-    class FlakyLeader(type(leader.leader)):
-        def value(self, t):
-            calls["n"] += 1
-            if calls["n"] in {700, 1500}:
-                raise OSError("radar dropout")
-            return good_value(t)
-
-    leader.leader = FlakyLeader(20.0)
-    flt = SafetyFilter(problem, backend=backend, dt=0.01)
+    flt = SafetyFilter(acc.make_model(None), backend=backend, dt=0.01)
     x = np.array(sc.x0)
     u = np.array([0.0])
     faults, ps, rhos, hs = [], [], [], []
     for i in range(1500):
         t = i * 0.01
-        x_meas = x.copy()
-        if i in (200, 900, 1300):
-            x_meas[0] = np.nan  # a corrupted measurement
+        x_meas, w = x.copy(), acc.measured(sc.leader, t)
+        if i in (200, 900):
+            x_meas[0] = np.nan
+        if i == 500:
+            w[0] = np.nan
+        if i == 1300:
+            w[1] = -0.2
         k_before = flt.k
         try:
-            u = flt(x_meas, [1.0], t)
-            assert flt.last.status is StepStatus.OPTIMAL
+            u = flt(x_meas, [1.0], t, w)
+            # after a dropped sample the held input may leave D_h(k) for a while: said so
+            assert flt.last.status is (StepStatus.OPTIMAL if flt.last.safe
+                                       else StepStatus.UNSAFE)
         except PcbfError as exc:
-            faults.append((i, type(exc).__name__))
+            faults.append((i, type(exc).__name__, exc.argument))
             assert np.array_equal(flt.k, k_before)
-        rhos.append(problem.rho[1].value(flt.k, t))
-        hs.append(flt.barrier.evaluate(x, flt.k, t, np.empty(3)))
-        x = rk4_step(lambda t, x, u: problem.xdot(x, u), t, x, u, 0.01)
+        pieces, rho, _ = flt.values(x, flt.k, t, acc.measured(sc.leader, t))
+        rhos.append(rho.min())
+        hs.append(pieces.min())
+        x = np.array([x[0] + 0.01 * x[1] + 0.5e-4 * u[0], x[1] + 0.01 * u[0]])
         ps.append(x[0])
-    kinds = [k for _, k in faults]
-    assert kinds.count("InputError") == 3 and kinds.count("ModelError") >= 1
-    assert max(ps) <= 20.0 and min(rhos) >= 0.0
-    for i, _ in faults:
+    assert [(i, kind, arg) for i, kind, arg in faults] == [
+        (200, "InputError", "x"), (500, "InputError", "w"), (900, "InputError", "x"),
+        (1300, "InputError", "w")]
+    assert max(ps) <= 20.0 and min(rhos) >= -1e-12
+    for i, *_ in faults:
         assert max(hs[i + 1:i + 101]) >= 0.0
     assert min(hs[-100:]) >= 0.0
 
@@ -189,7 +192,7 @@ def test_refinement_defers_verification_to_the_answer_it_keeps(which: str) -> No
     from pcbf_rt.models import lmi
 
     dt, steps = 0.005, 200
-    problem = lmi.make_problem()
+    problem = lmi.make_model()
 
     def run(flt: SafetyFilter) -> list:
         x, recs = np.array(lmi.X0), []

@@ -243,13 +243,13 @@ def test_infeasible_step_raise_policy_keeps_state() -> None:
 
 
 def test_a_start_outside_the_safe_set_is_reported_on_the_first_call() -> None:
-    """x = 3 with k = 2 pinned: h = −1. The record says so (status ``unsafe``, never
-    ``optimal``); the relaxation still brakes as hard as it can; ``raise`` raises there."""
+    """x = 3 with k = 2 pinned: h = −1. The record says so (``safe`` false, the status that of
+    the relaxation, never ``optimal``); it brakes as hard as it can; ``raise`` raises there."""
     problem = _scalar_problem(lambda x, k, t: k[0] - x[0], alpha=10.0)
     flt = SafetyFilter(problem, dt=0.01, k0=[2.0])
     u = flt([3.0], [1.0], 0.0)
     rec = flt.last
-    assert rec.status is StepStatus.UNSAFE and not rec.safe
+    assert rec.status is StepStatus.RELAXED and not rec.safe  # never "optimal"
     assert rec.qp_status is not QpStatus.SOLVED  # infeasible: the slack QP was used
     assert u[0] == pytest.approx(-1.0, abs=1e-7)  # the best it can do: brake fully
     # the barrier row −u + k̇ ≥ 10 with u ≥ −1 and k̇ ≤ 0 (ρ row at ρ = 0): slack ≈ 9

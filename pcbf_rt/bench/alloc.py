@@ -29,9 +29,9 @@ def _filters(backend: str) -> dict[str, tuple[SafetyFilter, float, Any]]:
 
     return {
         "acc_sinusoid_ramp_leader": (
-            SafetyFilter(acc.make_problem(SinusoidRamp(2.0, 2.0, 0.5, 1.0)), backend, 0.01),
+            SafetyFilter(acc.make_model(SinusoidRamp(2.0, 2.0, 0.5, 1.0)), backend, 0.01),
             0.01, lambda t: 1.0),
-        "lmi_double_integrator": (SafetyFilter(lmi.make_problem(), backend, 0.005), 0.005,
+        "lmi_double_integrator": (SafetyFilter(lmi.make_model(), backend, 0.005), 0.005,
                                   lambda t: 0.5 + math.cos(6.0 * t)),
     }
 

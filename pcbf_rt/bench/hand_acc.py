@@ -8,12 +8,17 @@ arithmetic), computed inline in plain Python floats for this one problem:
 * row 2 (h1, only while h1 is the smallest piece, else −∞): u ≥ −γ·v;
 * row 3 (h1 floor): u ≥ −v/dt;
 * row 4 (h2): ½dt·u − ṗ0 ≥ −v − γ·h2;
-* row 5 (ρ1): −ṗ0 − v0·v̇0 ≥ −D − γρ·ρ1 + 8 ulp/dt, D the step-average leader speed;
+* row 5 (ρ1): −ṗ0 − v0·v̇0 ≥ −D − γρ·ρ1 + 8·eps·scale/dt, D the step-average leader speed,
+  eps the float64 machine epsilon and scale the largest position magnitude (a rounding
+  reserve);
 * rows 6, 7 (ρ2, ρ3): ±v̇0 ≥ −γρ·v0, −γρ·(v_max − v0);
 * row 8 (stopping cut): −u ≥ (lo1 + lo5)/c;
 
 with the cost ‖u − u_ref‖² + μ‖k̇‖², the retraction k⁺ = (p0 + dt·ṗ0 − ½(dt·v̇0)², v0 + dt·v̇0)
-and the same sample-exact guard (halve the k-step while some ρ(k⁺) < −1e-12). Only the QP
+and the same sample-exact guard (halve the k-step while some ρ(k⁺) < −τ). The library checks
+the one-step conditions of its default rows (ρ2, ρ3) after each solve; both are linear in k
+under the retraction, their truncation is rounding (far below the tolerance ε), so their
+margins stay 0 and they never tighten: the floor needs no such check. Only the QP
 solve differs between the classes: :class:`AccFloor` (``floor:daqp``) keeps one warm
 ``daqp.Model``; :class:`AccQpsolvers` (``qpsolvers:<solver>``) calls ``qpsolvers.solve_qp``
 from scratch; :class:`AccCvxpy` (``cvxpy:<solver>``) re-solves a parametrised cvxpy problem.
@@ -34,8 +39,9 @@ from pcbf_rt.guard import GUARD_TOL
 
 Leader = Callable[[float], float]
 _NINF = -math.inf
+_EPS = float(np.finfo(np.float64).eps)
 GUARD_FLOOR = -(GUARD_TOL + PRIMAL_TOL)
-"""The guard's threshold, pcbf_rt.kstep's with DAQP: −(1e-12 + DAQP's primal tolerance)."""
+"""The guard's threshold −τ with DAQP: −(1e-12 + DAQP's primal tolerance)."""
 
 
 class AccHand:
@@ -105,7 +111,7 @@ class AccHand:
         d_now, d_next = self.d(t), self.d(t + dt)
         scale = max(abs(d_now), abs(d_next), abs(p0) + 0.5 * v0 * v0)
         rho1 = d_now - (p0 + 0.5 * v0 * v0)
-        lo5 = -((d_next - d_now) / dt) - self.gr * rho1 + 8.0 * math.ulp(scale) / dt
+        lo5 = -((d_next - d_now) / dt) - self.gr * rho1 + 8.0 * _EPS * scale / dt
         A[5, 2] = -v0
         lo[1:9] = (lo1, -(g * v) if h1_on else _NINF, -v / dt, -v - g * h2, lo5,
                    -(self.gr * v0), -(self.gr * (self.v_max - v0)),

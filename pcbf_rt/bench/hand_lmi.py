@@ -1,6 +1,6 @@
 """The LMI example (paper §4.2) written by hand: the cut-QP floor and the user-written SDP.
 
-The same QP :func:`pcbf_rt.models.lmi.make_problem` compiles, with every number computed
+The same QP :func:`pcbf_rt.models.lmi.make_model` compiles, with every number computed
 inline in plain Python floats for this one problem. z = (u, ḃ, Ṗ11, Ṗ12, Ṗ22, K̇1, K̇2), 41 rows:
 
 * row 0: u ∈ [−1, 1];

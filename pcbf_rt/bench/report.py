@@ -265,6 +265,11 @@ def short_table(doc: dict[str, Any]) -> str:
                              f"{'–' if ratio is None else f'{ratio:.2f}':>5}{bad}")
         lines += [f"  {u['method']}: not measured: {u['reason']}"
                   for u in doc.get("unavailable", []) if u["scenario"] == sc]
+    if doc.get("crossover"):
+        cross = ", ".join(f"{axis} {cr['crossover_size'] or 'none'}"
+                          for axis, cr in doc["crossover"]["p50_us"].items())
+        lines.append(f"scaling: {len(doc['scaling'])} (axis, size, backend) records; OSQP "
+                     f"fastest from size: {cross}")
     return "\n".join(lines)
 
 
