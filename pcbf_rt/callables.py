@@ -1,4 +1,4 @@
-"""The callable front end's evaluator: the evaluation contract in Python (:mod:`pcbf_rt.evaluation`).
+"""The callable front end's evaluator: the evaluation contract (:mod:`pcbf_rt.evaluation`) in Python.
 
 It writes the same buffers as the symbolic evaluator, from the user's callables: the rows of
 eq. 9 for every piece (with activity) and ρ, the LMIs' R, ∂R/∂k and right-hand sides, and,

@@ -24,7 +24,6 @@ from pcbf_rt.schema import (
     Boolean,
     Integer,
     Key,
-    Matrix,
     Number,
     Numbers,
     Spec,

@@ -205,8 +205,10 @@ class Outputs:
     x_next: FloatArray
 
     def check(self, layout: ModelLayout) -> None:
-        """Raise unless every buffer has the size the layout needs (a generated evaluator
-        writes blindly), is C-contiguous and float64."""
+        """Raise unless every buffer has the size the layout needs, C-contiguous float64.
+
+        A generated evaluator writes blindly: a wrong size would write past a buffer.
+        """
         n_p, n_r = len(layout.piece_names), len(layout.rho_names)
         n_m, n_e = layout.n_main, layout.n_s - layout.n_main
         need = {"A": n_m * layout.n_z, "lo": n_m, "hi": n_m, "A2": n_e * layout.n_z,

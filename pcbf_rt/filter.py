@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from pcbf_rt.arguments import check_time, check_vector, check_measured
+from pcbf_rt.arguments import check_measured, check_time, check_vector
 from pcbf_rt.backends.base import Backend, SolverOptions, make_backend
 from pcbf_rt.constraints.base import FloatArray
 from pcbf_rt.errors import InputError, ProblemError, UnsafeError

@@ -96,6 +96,17 @@ class FilterParts:
         """The compiled row blocks of this filter, in row order."""
         return self.qp.blocks
 
+    def block(self, name: str) -> RowBlock:
+        """The compiled row block called ``name`` (``inputs``, ``model``, ``lmi``, ``rows``).
+
+        Raises:
+            KeyError: Naming the allowed block names.
+        """
+        for b in self.qp.blocks:
+            if b.name == name:
+                return b
+        raise KeyError(f"no block {name!r}; blocks: {', '.join(b.name for b in self.qp.blocks)}")
+
     @property
     def problem(self) -> object:
         """The problem this filter was compiled from."""
@@ -129,10 +140,28 @@ class FilterParts:
         ev.rows()
         n_p, n_r = len(L.piece_names), len(L.rho_names)
         margin = float(out.stats[0])
-        for s, (r, data) in self._big_specs(out.lmi):
-            if r:
-                margin = min(margin, float(np.linalg.eigvalsh(data)[0]))
+        for _, (_r, data) in self._big_specs(out.lmi):
+            margin = min(margin, float(np.linalg.eigvalsh(data)[0]))
         return out.rec[:n_p].copy(), out.rec[2 * n_p:2 * n_p + n_r].copy(), margin
+
+    def rows_at(self, x: Any, k: Any, t: float, w: Any = None, u_ref: Any = None
+                ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The model's rows (pieces, ρ, extra rows) at a point, without stepping.
+
+        Margins are zero (the rows as declared). Uses a scratch evaluator; the filter is
+        untouched.
+
+        Returns:
+            (A, lo, hi) with shapes (n_rows, n_z), (n_rows,), (n_rows,), extra rows last.
+        """
+        ev, out = self._scratch()
+        L = self.layout
+        ev.view("s")[:] = 0.0
+        if u_ref is not None:
+            ev.view("u_ref")[:] = np.asarray(u_ref, dtype=np.float64).reshape(L.n_u)
+        self.values(x, k, t, w)
+        return (np.vstack([out.A, out.A2]), np.concatenate([out.lo, out.lo2]),
+                np.concatenate([out.hi, out.hi2]))
 
     def _scratch(self) -> tuple[Evaluator, Outputs]:
         cached = getattr(self, "_scratch_pair", None)
@@ -200,7 +229,8 @@ class FilterParts:
         return f"{error}; {text}" if error else text
 
     @property
-    def guard_tol(self) -> float:  # overridden by SafetyFilter (documented there)
+    def guard_tol(self) -> float:
+        """The guard's tolerance τ = 1e-12 + the backend's row accuracy."""
         return self._guard.tau
 
     def _reset_parts(self) -> None:

@@ -1,8 +1,11 @@
-"""Finite-difference checks of user-supplied derivatives (barrier pieces and ρ constraints).
+"""Finite-difference checks of the derivatives the rows use (barrier pieces, ρ, LMIs).
 
-Derivatives with respect to k are tangent-space derivatives: the checker perturbs k through
-the problem's retraction, ``k(ε) = retract(k, ε·e_l)``, so it is also right for parameter spaces
-that are not Euclidean. Central differences have truncation error O(ε²).
+For a callable :class:`~pcbf_rt.problem.Problem` these are the user's own callables; for a
+symbolic :class:`~pcbf_rt.symbolic.Model` the library's derived ones
+(:mod:`pcbf_rt.symbolic.diffcheck`). Derivatives with respect to k are tangent-space
+derivatives: the checker perturbs k through the problem's retraction,
+``k(ε) = retract(k, ε·e_l)``, so it is also right for parameter spaces that are not Euclidean.
+Central differences have truncation error O(ε²).
 """
 
 from __future__ import annotations
@@ -10,11 +13,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 import numpy as np
 
 from pcbf_rt.constraints.base import FloatArray
-from pcbf_rt.problem import Problem
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,21 +50,28 @@ def _compare(name: str, wrt: str, supplied: FloatArray, fd: FloatArray,
     return JacobianCheck(name, wrt, err, scale, err <= tol * scale)
 
 
-def check_jacobians(problem: Problem, x: FloatArray, k: FloatArray, t: float, *,
+def check_jacobians(problem: Any, x: FloatArray, k: FloatArray, t: float, w: Any = None, *,
                     eps: float = 1e-6, tol: float = 1e-6) -> list[JacobianCheck]:
-    """Compare every supplied derivative of ``problem`` with central finite differences.
+    """Compare every derivative the rows of ``problem`` use with central finite differences.
 
     Args:
-        problem: The problem whose barrier pieces and ρ constraints are checked.
+        problem: A callable :class:`~pcbf_rt.problem.Problem` (its pieces' and ρ's supplied
+            derivatives) or a symbolic :class:`~pcbf_rt.symbolic.Model` (the derived ones of
+            every piece, ρ and LMI entry, with respect to x, k, t and w).
         x: State, shape (n,).
         k: Parameter, shape (n_k,).
         t: Time [s].
+        w: Measured inputs, shape (n_w,) (symbolic models that have them).
         eps: Finite-difference step.
         tol: Allowed error relative to 1 + |derivative|.
 
     Returns:
         One :class:`JacobianCheck` per (constraint, variable).
     """
+    from pcbf_rt.symbolic.model import Model
+
+    if isinstance(problem, Model):
+        return _check_model(problem, x, k, t, w, eps, tol)
     x = np.asarray(x, dtype=np.float64)
     k = np.asarray(k, dtype=np.float64)
     space = problem.space
@@ -92,6 +102,45 @@ def check_jacobians(problem: Problem, x: FloatArray, k: FloatArray, t: float, *,
         ft = np.array([_central(partial(_shift_rho_t, r, k, t), eps)])
         out.append(_compare(c.name, "k", np.asarray(c.grad_k(k, t)), fk, tol))
         out.append(_compare(c.name, "t", np.array([c.grad_t(k, t)]), ft, tol))
+    return out
+
+
+def _check_model(model: Any, x: Any, k: Any, t: float, w: Any, eps: float,
+                 tol: float) -> list[JacobianCheck]:
+    from pcbf_rt.symbolic.diffcheck import derivative_functions
+
+    fn = derivative_functions(model)
+    x, k = np.asarray(x, dtype=np.float64), np.asarray(k, dtype=np.float64)
+    w = np.zeros(0) if w is None else np.asarray(w, dtype=np.float64)
+
+    def val(xx: Any, kk: Any, tt: float, ww: Any) -> FloatArray:
+        return np.asarray(fn.values(xx, kk, tt, ww), dtype=np.float64).ravel()
+
+    def along(l: int, e: float) -> FloatArray:
+        xi = np.zeros(fn.n_kd)
+        xi[l] = e
+        return np.asarray(fn.retract(k, xi), dtype=np.float64).ravel()
+
+    def fd(shift: Callable[[float], FloatArray]) -> FloatArray:
+        return (shift(eps) - shift(-eps)) / (2.0 * eps)
+
+    jx, jk, jt, jw = (np.asarray(m, dtype=np.float64).reshape(len(fn.names), -1)
+                      for m in fn.derivatives(x, k, t, w))
+    cols = {
+        "x": (jx, [fd(lambda e, i=i: val(x + e * np.eye(x.size)[i], k, t, w))
+                   for i in range(x.size)]),
+        "k": (jk, [fd(lambda e, l=l: val(x, along(l, e), t, w)) for l in range(fn.n_kd)]),
+        "t": (jt, [fd(lambda e: val(x, k, t + e, w))]),
+        "w": (jw, [fd(lambda e, i=i: val(x, k, t, w + e * np.eye(w.size)[i]))
+                   for i in range(w.size)]),
+    }
+    out = []
+    for wrt, (derived, columns) in cols.items():
+        if not columns:
+            continue
+        numeric = np.stack(columns, axis=1)
+        for j, name in enumerate(fn.names):
+            out.append(_compare(name, wrt, derived[j], numeric[j], tol))
     return out
 
 

@@ -141,7 +141,8 @@ class SummaryBuilder:
         self.steps += n
         self.min_h = min(self.min_h, _min(traj.h))
         for j, name in enumerate(traj.piece_names):
-            self.min_pieces[name] = min(self.min_pieces.get(name, math.inf), _min(traj.pieces[:, j]))
+            self.min_pieces[name] = min(self.min_pieces.get(name, math.inf),
+                                        _min(traj.pieces[:, j]))
         for i, name in enumerate(traj.rho_names):
             self.min_rho[name] = min(self.min_rho.get(name, math.inf), _min(traj.rho[:, i]))
         for j, name in enumerate(traj.report_names):

@@ -59,8 +59,11 @@ class SampleExact:
         self._sv = s
 
     def tighten(self) -> bool:
-        """After a one-step evaluation at the answer: raise the margin of every checked row
-        with D_j < −ε to its truncation plus cushion; whether any changed (then re-solve)."""
+        """Raise every checked row's margin where D_j < −ε; whether any changed.
+
+        Called after a one-step evaluation at the answer: the new margin is the row's
+        truncation plus cushion, and a change means the QP must be solved again.
+        """
         D = self._D.tolist()
         if min(D) >= -self.tol:
             return False

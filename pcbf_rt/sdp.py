@@ -222,7 +222,7 @@ class SdpBackend(Backend):
         for s in self._states:
             r = s.r
             M0 = cp.Parameter((r, r), symmetric=True)
-            dR = [cp.Parameter((r, r), symmetric=True) for _ in range(s.dR.shape[0])]
+            dR = [cp.Parameter((r, r), symmetric=True) for _ in range(qp.layout.n_kd)]
             expr = M0 + sum(z[m + l] * dR[l] for l in range(len(dR)))
             cons.append(expr >> 0)
             self._cp_M0.append(M0)

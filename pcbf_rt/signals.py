@@ -37,8 +37,10 @@ class Signal(ABC):
 
     @abstractmethod
     def expr(self, t: Any) -> Any:
-        """The signal as a CasADi expression of the time symbol ``t`` (same arithmetic as
-        :meth:`value`), for symbolic models and generated code."""
+        """The signal as a CasADi expression of the time symbol ``t``.
+
+        The same arithmetic as :meth:`value`, for symbolic models and generated code.
+        """
 
     def __call__(self, t: float) -> float:
         """Alias for :meth:`value`."""
@@ -91,7 +93,7 @@ class Linear(Signal):
         return self.speed
 
     def expr(self, t: Any) -> Any:
-        """start + speed·t."""
+        """Start + speed·t."""
         return self.start + self.speed * t
 
     def min_rate(self, t_end: float) -> float:
@@ -210,7 +212,7 @@ class SinusoidSum(Signal):
                                  enumerate(zip(self.amplitudes, self.omegas, strict=True)))
 
     def expr(self, t: Any) -> Any:
-        """offset + Σ aᵢ cos(ωᵢ t + φᵢ)."""
+        """Offset + Σ aᵢ cos(ωᵢ t + φᵢ)."""
         import casadi as ca
 
         out = 0.0 * t + self.offset
@@ -270,7 +272,7 @@ class Minimum(Signal):
         return min(self.a.value(t), self.b.value(t))
 
     def expr(self, t: Any) -> Any:
-        """fmin of the two expressions."""
+        """Fmin of the two expressions."""
         import casadi as ca
 
         return ca.fmin(self.a.expr(t), self.b.expr(t))

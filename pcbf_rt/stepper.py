@@ -124,7 +124,6 @@ class Trajectory:
 
     def _map(self, cut: Callable[[Any], Any], status: list[str]) -> Trajectory:
         """The same trajectory with ``cut`` applied to every per-sample array."""
-
         return Trajectory(
             t=cut(self.t), x=cut(self.x), k=cut(self.k), w=cut(self.w), u_ref=cut(self.u_ref),
             u=cut(self.u), kdot=cut(self.kdot), pieces=cut(self.pieces), h=cut(self.h),

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+
 import numpy as np
 
 from pcbf_rt.backends.base import Backend, QpStatus
@@ -21,6 +22,7 @@ from pcbf_rt.constraints.lmi import LmiRows
 from pcbf_rt.fallback import Fallback
 from pcbf_rt.record import StepStatus
 from pcbf_rt.sampled import ROUNDS, SampleExact
+
 
 class StepSolver:
     """The solve loop of one filter (module doc).

@@ -15,7 +15,7 @@ from pcbf_rt.models import acc
 sc = acc.SCENARIOS["sudden_stop"]
 for _ in range(2):
     h = hashlib.sha256()
-    flt = SafetyFilter(acc.make_problem(sc.leader), backend=sys.argv[1], dt=0.01)
+    flt = SafetyFilter(acc.make_model(sc.leader), backend=sys.argv[1], dt=0.01)
     tr = simulate(flt, sc.x0, sc.horizon, lambda t: 1.0)
     for a in (tr.x, tr.k, tr.u, tr.kdot, tr.pieces, tr.rho, tr.slack, tr.guard_scale):
         h.update(a.tobytes())
@@ -52,9 +52,9 @@ def test_reset_replays_a_fresh_filter_bit_for_bit(backend: str, example: str) ->
 
     if example == "acc":
         sc = acc.SCENARIOS["sudden_stop"]
-        problem, dt, x0, horizon = acc.make_problem(sc.leader), 0.01, sc.x0, 4.0
+        problem, dt, x0, horizon = acc.make_model(sc.leader), 0.01, sc.x0, 4.0
     else:
-        problem, dt, x0, horizon = lmi.make_problem(), 0.005, lmi.X0, 1.0
+        problem, dt, x0, horizon = lmi.make_model(), 0.005, lmi.X0, 1.0
 
     def ref(t: float) -> float:
         return 0.5 + float(np.cos(6.0 * t))

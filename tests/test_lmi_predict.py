@@ -1,9 +1,8 @@
-"""The predicted cut of 2×2 LMIs (``LmiRows(predict=True)``, experimental; docs/lmi.md §2).
+"""The predicted cut of 2×2 LMIs (``LmiRows(predict=True)``, the default; docs/lmi.md §2).
 
 Each step a 2×2 LMI's null direction extrapolated from the last two steps' answers replaces
 its nearest kept cut. Any direction gives a cut the exact LMI implies, so the prediction must
-leave the exact condition and its tolerance as they were and only save re-solves. It is off
-by default: randomized campaigns found steps where DAQP cycled with it (docs/lmi.md §2).
+leave the exact condition and its tolerance as they were and only save re-solves.
 """
 
 from __future__ import annotations
@@ -12,25 +11,41 @@ import math
 
 import numpy as np
 import pytest
-from lmi_rows import rows_after
+from lmi_rows import DataLmi, block_of, rows_after, write_data
 
 from pcbf_rt import SafetyFilter
-from pcbf_rt.constraints.lmi import LmiRows, MatrixConstraint
+from pcbf_rt.constraints.lmi import LmiRows
 from pcbf_rt.constraints.lmi_small import proj2
+from pcbf_rt.models import lmi
 
 
-class Fixed(MatrixConstraint):
-    """A 2×2 LMI with fixed data."""
+def _block(R: np.ndarray, dR: np.ndarray, gamma: float = 1.0, kdots=(), **kwargs) -> LmiRows:
+    """A block of one fixed 2×2 LMI, bound and filled (then one refine per k̇)."""
+    data = [DataLmi("F", R, dR)]
+    block = block_of(data, **kwargs)
+    rows_after(block, data, gamma, list(kdots))
+    block._data_of_test = (data, gamma)  # type: ignore[attr-defined]
+    return block
 
-    size = 2
 
-    def __init__(self, R: np.ndarray, dR: np.ndarray) -> None:
-        self.name = "F"
-        self.R, self.dR = R, dR
+def _fill(block: LmiRows) -> None:
+    data, gamma = block._data_of_test  # type: ignore[attr-defined]
+    write_data(block, data, gamma)
+    block.fill()
 
-    def evaluate(self, k, t, R, dR, dRt) -> None:
-        R[:] = self.R
-        dR[:] = self.dR
+
+def _lmi_replay(predict: bool, ref, dt: float = 0.005) -> tuple[SafetyFilter, list]:
+    flt = SafetyFilter(lmi.make_model(predict=predict), dt=dt)
+    x, recs = np.zeros(2), []
+    for i in range(round(lmi.HORIZON / dt)):
+        flt(x, [ref(i * dt)], i * dt)
+        recs.append(flt.last)
+        x = flt.predicted_state()
+    return flt, recs
+
+
+def _lmi_block(flt: SafetyFilter) -> LmiRows:
+    return next(b for b in flt.blocks if isinstance(b, LmiRows))
 
 
 def _pq(theta: float) -> tuple[float, float]:
@@ -57,8 +72,7 @@ def test_prediction_advances_the_null_direction_by_its_last_step(theta0: float,
     """From directions at angles θ0, θ1 the predicted cut's direction is at 2θ1 − θ0 (as a
     projector: rounding of a few operations on unit numbers, 1e-14), written over the LMI's
     one kept cut (a second slot stays free)."""
-    block = LmiRows([Fixed(np.eye(2), np.zeros((1, 2, 2)))], 1.0, n_refine=2, predict=True)
-    rows_after(block, 1, [])
+    block = _block(np.eye(2), np.zeros((1, 2, 2)), n_refine=2, predict=True)
     _keep(block, [theta1 + 1.0])
     s = block._states[0]
     s.prev_pq, s.final_pq = _pq(theta0), _pq(theta1)
@@ -72,8 +86,7 @@ def test_prediction_advances_the_null_direction_by_its_last_step(theta0: float,
 def test_no_prediction_for_an_lmi_refinement_never_cut() -> None:
     """An LMI without a kept cut gets no predicted cut (and no row to re-evaluate): its
     slots stay free (−∞), though its direction history is kept for when it needs one."""
-    block = LmiRows([Fixed(np.eye(2), np.zeros((1, 2, 2)))], 1.0, n_refine=2, predict=True)
-    rows_after(block, 1, [])
+    block = _block(np.eye(2), np.zeros((1, 2, 2)), n_refine=2, predict=True)
     s = block._states[0]
     s.prev_pq, s.final_pq = _pq(0.1), _pq(0.13)
     before = block._Z.copy()
@@ -87,8 +100,7 @@ def test_prediction_replaces_the_kept_cut_nearest_to_it() -> None:
     """A predicted direction almost parallel to a kept cut would make a nearly duplicate row
     (DAQP cycled on them, exit −2, in campaigns): it replaces the kept cut nearest to it,
     by (ζ_jᵀζ)², and leaves the others."""
-    block = LmiRows([Fixed(np.eye(2), np.zeros((1, 2, 2)))], 1.0, n_refine=3, predict=True)
-    rows_after(block, 1, [])
+    block = _block(np.eye(2), np.zeros((1, 2, 2)), n_refine=3, predict=True)
     s = block._states[0]
     _keep(block, [0.0, 0.8, 2.0])  # directions of three kept cuts
     before = block._Z[s.first_slot:s.first_slot + 3, :4].copy()
@@ -104,20 +116,19 @@ def test_first_prediction_repeats_the_last_direction_and_reset_forgets_it() -> N
     """After one step (no second point to extrapolate from) the predicted cut is the last
     answer's null direction; reset() forgets the directions and frees the slots (−∞)."""
     G = np.array([[1.0, 0.3], [0.3, 0.5]])
-    block = LmiRows([Fixed(G, np.array([[[0.0, 1.0], [1.0, 0.0]], np.eye(2)]))], 2.0,
-                    n_refine=2, predict=True)
-    rows_after(block, 2, [np.array([-3.0, 0.5])])
+    block = _block(G, np.array([[[0.0, 1.0], [1.0, 0.0]], np.eye(2)]), 2.0,
+                   [np.array([-3.0, 0.5])], n_refine=2, predict=True)
     s = block._states[0]
     assert s.final_pq is not None
     M = 2.0 * G + (-3.0) * np.array([[0.0, 1.0], [1.0, 0.0]]) + 0.5 * np.eye(2)
     _, _, p, q = proj2(M[0, 0], M[0, 1], M[1, 1])
     n_kept = s.filled
-    block.fill(block._ctx)
+    _fill(block)
     Z = block._Z[s.first_slot:s.first_slot + max(n_kept, 1), :4]
     hit = np.isclose(Z, (0.5 - p, -q, -q, 0.5 + p), rtol=0, atol=1e-15).all(axis=1)
     assert hit.any() and np.all(np.isfinite(block.lo[s.first_slot:s.first_slot + s.filled]))
     block.reset()
-    block.fill(block._ctx)
+    _fill(block)
     assert s.final_pq is None and s.filled == 0
     assert np.all(block.lo[s.first_slot:s.first_slot + 2] == -np.inf)
 
@@ -127,27 +138,17 @@ def test_prediction_halves_the_solves_of_the_4_2_replay_with_the_same_exact_cond
     → 1.04 solves per step; asserted: ≤ 1.2 against ≥ 1.8) while every answer kept still
     satisfies the exact LMI condition λ_min(Ṙ + γ_R R) ≥ −tol, every step optimal, and DAQP
     never restarts cold."""
-    from pcbf_rt.bench.scenarios import all_scenarios
-    from pcbf_rt.models import lmi
-
-    sc = all_scenarios()["lmi_double_integrator"]
     solves = {}
     for predict in (True, False):
-        problem = lmi.make_problem(predict=predict)
-        flt = SafetyFilter(problem, dt=sc.dt)
-        assert flt.block("lmi").predict is predict
+        flt, recs = _lmi_replay(predict, lmi.reference().value)
+        assert _lmi_block(flt).predict is predict
         names = flt.report_names
         lam_cols = [names.index(f"{c}.lambda_min_exact") for c in ("R1", "R2", "R3")]
-        x, n = np.zeros(2), []
-        for i, r in enumerate(sc.references()):
-            u = flt(x, r, i * sc.dt)
-            rec = flt.last
-            assert rec is not None and rec.status.value == "optimal"
-            assert min(rec.reports[lam_cols]) >= -flt.block("lmi").tol
-            n.append(rec.solves)
-            x = sc.plant(x, float(u[0]))
+        for rec in recs:
+            assert rec.status.value == "optimal"
+            assert min(rec.reports[lam_cols]) >= -_lmi_block(flt).tol
         assert flt.backend.cold_retries == 0
-        solves[predict] = float(np.mean(n))
+        solves[predict] = float(np.mean([r.solves for r in recs]))
     assert solves[True] <= 1.2 and solves[False] >= 1.8, solves
 
 
@@ -156,9 +157,7 @@ def _fixed_block(theta: float, n_refine: int = 3) -> LmiRows:
     c, s = math.cos(theta), math.sin(theta)
     zeta, xi = np.array([-s, c]), np.array([c, s])
     D = np.outer(xi, xi) - np.outer(zeta, zeta)
-    block = LmiRows([Fixed(np.eye(2), D[None])], 1.0, n_refine=n_refine, predict=True)
-    rows_after(block, 1, [])
-    return block
+    return _block(np.eye(2), D[None], n_refine=n_refine, predict=True)
 
 
 def test_refinement_cut_almost_parallel_to_the_predicted_cut_overwrites_it() -> None:
@@ -175,9 +174,8 @@ def test_refinement_cut_almost_parallel_to_the_predicted_cut_overwrites_it() -> 
     s.prev_pq = s.final_pq = _pq(theta + 2.5e-5)  # e's angle 5e-5 from the answer's
     block._predict()
     assert s.filled == 1 and s.pred_slot == 0
-    ctx = block._ctx
-    ctx.z[:] = (0.0, 2.0)  # M = I + 2D: λ_min = −1 along (−sin θ, cos θ)
-    assert block.refine(ctx)
+    # M = I + 2D: λ_min = −1 along (−sin θ, cos θ)
+    assert block.refine(np.array([2.0]))
     assert s.filled == 1 and s.pred_slot == -1 and s.used == 1
     c, sn = math.cos(theta), math.sin(theta)
     assert np.allclose(block._Z[s.first_slot, :4], (sn * sn, -sn * c, -sn * c, c * c),
@@ -189,8 +187,7 @@ def test_refinement_cut_almost_parallel_to_the_predicted_cut_overwrites_it() -> 
     sf = far._states[0]
     sf.prev_pq = sf.final_pq = _pq(theta + 0.005)
     far._predict()
-    far._ctx.z[:] = (0.0, 2.0)
-    assert far.refine(far._ctx)
+    assert far.refine(np.array([2.0]))
     assert sf.filled == 2 and sf.pred_slot == 0
     assert sf.slot_pq[1] == pytest.approx(_pq(theta), abs=1e-14)
 
@@ -214,21 +211,15 @@ def test_seed_71_campaign_run_4860_solves_every_step_with_the_prediction() -> No
     above; now every step is optimal, the exact condition holds to tol at every kept answer,
     and DAQP never restarts cold."""
     from pcbf_rt.campaign import reference_signal
-    from pcbf_rt.models import lmi
 
     ref = reference_signal("sinusoid", (-1.9907958030734147, 0.4576726188917346,
                                         5.534008131313392, 2.926361629987484))
-    dt = 0.005
-    flt = SafetyFilter(lmi.make_problem(predict=True), dt=dt)
-    tol = flt.block("lmi").tol
+    flt, recs = _lmi_replay(True, ref.value)
+    tol = _lmi_block(flt).tol
     lam_cols = [flt.report_names.index(f"{c}.lambda_min_exact") for c in ("R1", "R2", "R3")]
-    x = np.array(lmi.X0)
-    for i in range(round(lmi.HORIZON / dt)):
-        u = float(flt(x, np.array([ref.value(i * dt)]), i * dt)[0])
-        rec = flt.last
-        assert rec is not None and rec.status.value == "optimal", (i, rec)
+    for i, rec in enumerate(recs):
+        assert rec.status.value == "optimal", (i, rec)
         assert min(rec.reports[lam_cols]) >= -tol
-        x = np.array([x[0] + dt * x[1] + 0.5 * dt * dt * u, x[1] + dt * u])
     assert flt.backend.cold_retries == 0
 
 
@@ -239,9 +230,7 @@ def test_no_prediction_for_an_lmi_not_binding_at_the_last_answer() -> None:
     from pcbf_rt.constraints.lmi import PREDICT_SLACK
 
     for lam, predicted in ((2.0 * PREDICT_SLACK * 1e-6, False), (0.0, True)):
-        block = LmiRows([Fixed(np.eye(2), np.zeros((1, 2, 2)))], 1.0, n_refine=2, tol=1e-6,
-                        predict=True)
-        rows_after(block, 1, [])
+        block = _block(np.eye(2), np.zeros((1, 2, 2)), n_refine=2, tol=1e-6, predict=True)
         _keep(block, [1.0])
         s = block._states[0]
         s.prev_pq, s.final_pq, s.final_lam = _pq(0.1), _pq(0.13), lam
@@ -264,8 +253,7 @@ def test_a_new_cut_over_the_predicted_slot_ends_the_prediction_of_the_step() -> 
     s.prev_pq = s.final_pq = _pq(xi_dir)
     block._predict()
     assert s.pred_slot == 1 and s.slot_pq[1] == pytest.approx(_pq(xi_dir), abs=1e-15)
-    block._ctx.z[:] = (0.0, 2.0)  # M = I + 2D: λ_min = −1 along (−sin θ, cos θ)
-    assert block.refine(block._ctx)
+    assert block.refine(np.array([2.0]))  # M = I + 2D: λ_min = −1 along (−sin θ, cos θ)
     assert s.pred_slot == -1 and s.filled == 2
     assert s.slot_pq[1] == pytest.approx(_pq(theta), abs=1e-14)
     c, sn = math.cos(theta), math.sin(theta)
@@ -273,21 +261,17 @@ def test_a_new_cut_over_the_predicted_slot_ends_the_prediction_of_the_step() -> 
                        rtol=0, atol=1e-14)
 
 
-def test_refines_written_out_proj2_is_proj2_bit_for_bit() -> None:
-    """refine computes λ_min and λ_min's eigen-projector of M = Ṙ(k̇) + γ_R R with proj2's
-    operations written out (saves calls on the hot path): on random data its λ (the report's
-    lambda_min_exact) and (p, q) (the prediction's input) equal proj2 of the same M exactly,
-    including M a multiple of I (rad = 0)."""
+def test_refine_uses_proj2_of_the_rate_matrix() -> None:
+    """refine's λ_min and λ_min's eigen-projector of M = Ṙ(k̇) + γ_R R (the report's
+    lambda_min_exact and the prediction's input) are proj2 of the same M, including M a
+    multiple of I (rad = 0)."""
     rng = np.random.default_rng(3)
     cases = [rng.normal(size=(2, 2)) for _ in range(50)] + [np.zeros((2, 2))]
     for D in cases:
         D = D + D.T
-        block = LmiRows([Fixed(np.eye(2), D[None])], 1.0, n_refine=2, predict=True)
-        rows_after(block, 1, [])
+        block = _block(np.eye(2), D[None], n_refine=2, predict=True)
         s = block._states[0]
-        kd = float(rng.normal())
-        block._ctx.z[:] = (0.0, kd)
-        block.refine(block._ctx)
+        block.refine(np.array([float(rng.normal())]))
         m = block._Mv.tolist()
         lam, _, p, q = proj2(m[0], m[1], m[3])
         assert s.lam_at[1] == lam and s.final_pq == (p, q) and s.final_lam == lam

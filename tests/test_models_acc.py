@@ -7,6 +7,8 @@ Targets from the core-runtime issue: zero infeasible/relaxed steps; p ≤ d, 0 �
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from conftest import BACKENDS, STEP_SIZES, acc_run, leader_positions
@@ -58,11 +60,9 @@ def test_end_states_match_fig3(backend: str, dt: float) -> None:
 def test_minimal_intervention() -> None:
     """Whenever (u_ref, k̇ = 0) satisfies every row, the filter returns u_ref unchanged."""
     from pcbf_rt import SafetyFilter
-    from pcbf_rt.stepper import rk4_step
 
     sc = acc.SCENARIOS["stopped_leader"]
-    problem = acc.make_problem(sc.leader)
-    flt = SafetyFilter(problem, dt=0.01)
+    flt = SafetyFilter(acc.make_model(sc.leader), dt=0.01)
     x = np.array(sc.x0)
     passthrough = 0
     for i in range(1500):
@@ -73,13 +73,13 @@ def test_minimal_intervention() -> None:
         if np.all(Az >= qp.lo) and np.all(Az <= qp.hi):
             passthrough += 1
             assert abs(u[0] - 1.0) <= 1e-12  # one rounding of the KKT solve
-        x = rk4_step(lambda t, x, u: problem.xdot(x, u), t, x, u, 0.01)
+        x = flt.predicted_state()
     assert passthrough >= 30  # the first 0.34 s of Fig. 3(a) accelerate at u = 1
 
 
 @pytest.mark.parametrize("scenario", sorted(acc.SCENARIOS))
-def test_jacobians_of_the_acc_example(scenario: str) -> None:
-    problem = acc.make_problem(acc.SCENARIOS[scenario].leader)
+def test_derived_derivatives_of_the_acc_example(scenario: str) -> None:
+    problem = acc.make_model(acc.SCENARIOS[scenario].leader)
     rng = np.random.default_rng(0)
     for _ in range(20):
         x = rng.uniform([0.0, 0.0], [20.0, 4.0])
@@ -92,7 +92,7 @@ def test_jacobians_of_the_acc_example(scenario: str) -> None:
 def test_sampled_data_rows_are_sufficient_for_the_exact_step() -> None:
     """Each row is a sufficient condition for φ⁺ ≥ φ − dt·α(φ) of its function (module doc).
 
-    Random feasible (x, k, z) pairs: any z satisfying the compiled rows must give an exact
+    Random feasible (x, k, z) pairs: any z satisfying the model's rows must give an exact
     one-step change (double integrator under held u, the model's retraction for k) that meets
     the discrete decrease condition of h0 − ½v·dt, h2, v, ρ1, ρ2, ρ3.
     """
@@ -100,29 +100,22 @@ def test_sampled_data_rows_are_sufficient_for_the_exact_step() -> None:
 
     rng = np.random.default_rng(1)
     sc = acc.SCENARIOS["sudden_stop"]
-    problem = acc.make_problem(sc.leader)
-    flt = SafetyFilter(problem, dt=0.01)
+    flt = SafetyFilter(acc.make_model(sc.leader), dt=0.01)
     dt, g, gr = 0.01, 5.0, 1.0
     checked = 0
     for _ in range(12000):
         x = rng.uniform([0.0, 0.0], [9.0, 3.0])
         k = rng.uniform([-1.0, 0.0], [9.0, 4.0])
         t = float(rng.uniform(0.0, 14.0))
-        flt.reset(k)
-        ctx = flt._ctx
-        ctx.load(x, k, t)
-        ctx.fx[:] = problem.drift(x)
-        ctx.gx[:] = problem.input_matrix(x)
-        flt.qp.fill(ctx)
+        A, lo, hi = flt.rows_at(x, k, t)
         z = rng.uniform([-1.0, -2.0, -2.0], [1.0, 2.0, 2.0])
-        Az = flt.qp.A @ z
-        if np.any(Az < flt.qp.lo) or np.any(Az > flt.qp.hi):
+        Az = A @ z
+        if np.any(Az < lo) or np.any(Az > hi) or abs(z[0]) > 1.0:
             continue
         checked += 1
         u, a, b = z
         p1, v1 = x[0] + x[1] * dt + 0.5 * u * dt**2, x[1] + u * dt
-        kn = np.empty(2)
-        problem.space.retract(k, dt * np.array([a, b]), kn)
+        kn = np.array([k[0] + dt * a - 0.5 * (dt * b) ** 2, k[1] + dt * b])  # the retraction
         h0 = lambda x, k: (k[0] - x[0]) + 0.5 * (k[1] ** 2 - x[1] ** 2) - 0.5 * x[1] * dt  # noqa: E731
         pairs = [
             (h0(x, k), h0((p1, v1), kn), g),
@@ -136,3 +129,51 @@ def test_sampled_data_rows_are_sufficient_for_the_exact_step() -> None:
             assert nxt >= now - dt * gain * now - 1e-12
         assert v1 >= -1e-12
     assert checked > 500
+
+
+@pytest.mark.parametrize("dt", STEP_SIZES)
+@pytest.mark.parametrize("scenario", sorted(acc.SCENARIOS))
+def test_the_causal_form_keeps_every_limit_without_knowing_the_future(scenario: str,
+                                                                      dt: float) -> None:
+    """The causal cruise measures w = (d, ḋ) and assumes only ḋ ≥ 0: every limit holds at
+    every sample of the paper's scenarios; against a leader at constant speed it follows
+    ḋ/γ_ρ = 2 m further back (the look-ahead form counts on the leader's next position)."""
+    from pcbf_rt import SafetyFilter, simulate
+
+    sc = acc.SCENARIOS[scenario]
+    flt = SafetyFilter(acc.make_model(None), dt=dt)
+    traj = simulate(flt, sc.x0, sc.horizon, lambda t: 1.0,
+                    measured=lambda t: acc.measured(sc.leader, t))
+    assert set(traj.status[:-1]) == {"optimal"} and traj.safe.all()
+    assert acc.violations(traj.t, traj.x, traj.u, sc.leader) == {
+        "p<=d": 0, "v>=0": 0, "v<=vmax": 0, "|u|<=umax": 0}
+    assert traj.rho.min() >= 0.0 and traj.h.min() >= 0.0
+    _, ahead = acc_run(scenario, "daqp", dt)
+    gap, gap_ahead = (sc.leader.value(sc.horizon) - tr.x[-1, 0] for tr in (traj, ahead))
+    if scenario == "constant_speed_leader":
+        assert gap - gap_ahead == pytest.approx(2.0, abs=0.01)
+    else:  # both stop behind the leader, the causal one within a few mm of the look-ahead
+        assert 0.0 <= gap - gap_ahead <= 0.005
+
+
+def test_a_leader_that_turns_non_finite_is_named() -> None:
+    """A leader position that is NaN from t = 0.5 s: the step raises ModelError naming ρ1's
+    row (not an internal block), with k unchanged."""
+    import casadi as ca
+
+    from pcbf_rt import ModelError, SafetyFilter
+    from pcbf_rt.signals import Constant
+
+    class Broken(Constant):
+        def expr(self, t):
+            return 20.0 + ca.if_else(t > 0.505, math.nan, 0.0)
+
+    flt = SafetyFilter(acc.make_model(Broken(20.0)), dt=0.01)
+    x = np.zeros(2)
+    for i in range(50):
+        flt(x, [1.0], i * 0.01)
+        x = flt.predicted_state()
+    k = flt.k
+    with pytest.raises(ModelError, match=r"^rho1: row not finite") as err:
+        flt(x, [1.0], 0.51)
+    assert err.value.constraint == "rho1" and np.array_equal(flt.k, k)

@@ -15,37 +15,37 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from pcbf_rt import SafetyFilter, SolverOptions, simulate
-from pcbf_rt.classk import Linear
-from pcbf_rt.constraints.barrier import MinBarrier
-from pcbf_rt.constraints.base import Layout, StepContext
-from pcbf_rt.constraints.lmi import LmiRows
 from pcbf_rt.errors import ProblemError
+from pcbf_rt.jacobian import check_jacobians
 from pcbf_rt.models import lmi
+from pcbf_rt.symbolic.diffcheck import derivative_functions
 
 SETTINGS = {
     "default": {},
     "stress_mu0.001_g5": {"mu": 0.001, "gamma_h": 5.0, "gamma_R": 5.0},
     "stress_mu0.01_g10": {"mu": 0.01, "gamma_h": 10.0, "gamma_R": 10.0},
 }
-"""The library defaults and the issue's two stress settings (same default LMI settings)."""
+"""The library defaults and the two stress settings (same default LMI settings)."""
 
 
 @functools.cache
 def lmi_run(setting: str, backend: str, dt: float):
-    problem = lmi.make_problem(**SETTINGS[setting])
-    flt = SafetyFilter(problem, backend, dt)
+    model = lmi.make_model(**SETTINGS[setting])
+    flt = SafetyFilter(model, backend, dt)
     traj = simulate(flt, lmi.X0, lmi.HORIZON, lmi.reference().value)
-    return problem, traj
+    return model, traj
 
 
-def lmi_block(problem) -> LmiRows:
-    return next(b for b in problem.blocks if isinstance(b, LmiRows))
-
-
-def lambda_min_every_sample(problem, traj) -> np.ndarray:
-    """min_i λ_min(R_i(k, t)) at every sample, the final one included."""
-    blk = lmi_block(problem)
-    return np.array([blk.guard_margin(traj.k[i], float(traj.t[i])) for i in range(len(traj.t))])
+def lambda_min_every_sample(model, traj) -> np.ndarray:
+    """min_i λ_min(R_i(k, t)) at every sample, the final one included (from the model)."""
+    fn = derivative_functions(model)
+    entries = [i for i, n in enumerate(fn.names) if n.startswith("R")]
+    out = []
+    for x, k, t in zip(traj.x, traj.k, traj.t, strict=True):
+        v = np.asarray(fn.values(x, k, float(t), np.zeros(0)), dtype=float).ravel()[entries]
+        out.append(min(np.linalg.eigvalsh(v[4 * i:4 * i + 4].reshape(2, 2))[0]
+                       for i in range(3)))
+    return np.array(out)
 
 
 def tracking_rms(traj) -> float:
@@ -54,46 +54,52 @@ def tracking_rms(traj) -> float:
     return float(np.sqrt(np.mean((u - np.clip(ref, -1.0, 1.0)) ** 2)))
 
 
-def _slow_if_costly(setting: str, backend: str, dt: float):
-    """OSQP and ProxSuite at dt = 1e-3 in the stress settings take 8–35 s (their failed
-    refinement re-solves fall back to the slack QP; see docs/lmi.md): marked slow."""
+def _long_if_costly(setting: str, backend: str, dt: float):
+    """OSQP and ProxSuite at dt = 1e-3 in the stress settings take 8–50 s (their refinement
+    re-solves of nearly parallel cuts; see docs/lmi.md): run with the long tests."""
     costly = dt < 0.005 and setting != "default" and backend in ("osqp", "proxsuite")
-    return pytest.param(setting, backend, dt, marks=pytest.mark.slow if costly else ())
+    return pytest.param(setting, backend, dt, marks=pytest.mark.long if costly else ())
 
 
-CASES = [_slow_if_costly(s, b, dt) for s in SETTINGS for b in BACKENDS for dt in STEP_SIZES]
+CASES = [_long_if_costly(s, b, dt) for s in SETTINGS for b in BACKENDS for dt in STEP_SIZES]
+
+
+def _k(b: float, P: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """k = (b, P11, P12, P22, K1, K2)."""
+    return np.array([b, P[0, 0], P[0, 1], P[1, 1], K[0], K[1]])
 
 
 # ------------------------------------------------------------------------------ the API
 def test_public_constants_reference_and_packing() -> None:
     assert lmi.X0 == (0.0, 0.0) and lmi.HORIZON == 2.5
-    assert lmi.PARAM_NAMES == ("b", "P11", "P12", "P22", "K1", "K2") == lmi.PACKING.names
+    assert lmi.PARAM_NAMES == ("b", "P11", "P12", "P22", "K1", "K2")
+    assert lmi.make_model().param_names == lmi.PARAM_NAMES
     ref = lmi.reference()
     for t in (0.0, 0.3, 1.7):
         assert ref.value(t) == pytest.approx(0.5 + math.cos(6 * t))
 
 
-def test_make_problem_defaults_and_lqr_initialisation() -> None:
-    problem = lmi.make_problem()
-    assert problem.mu == lmi.DEFAULT_MU == 0.2
-    assert problem.alpha_fn.gamma == 5.0 and lmi_block(problem).gamma == 5.0
-    assert problem.param_names == lmi.PARAM_NAMES and problem.rho == ()
-    b, P = lmi.ellipse(problem.k0)
-    K = problem.k0[4:6]
+def test_make_model_defaults_and_lqr_initialisation() -> None:
+    model = lmi.make_model()
+    assert model.mu == lmi.DEFAULT_MU == 0.2
+    assert model.alpha == 5.0 and [L.gamma for L in model.lmis] == [5.0] * 3
+    assert model.rhos == [] and [L.name for L in model.lmis] == ["R1", "R2", "R3"]
+    b, P = lmi.ellipse(model.k0)
+    K = model.k0[4:6]
     assert b == 1e-6
     # Q = I, R = 1: P = [[√3, 1], [1, √3]], K = [1, √3], and P solves the Riccati equation
     assert np.allclose(P, [[math.sqrt(3), 1.0], [1.0, math.sqrt(3)]], atol=1e-9)
     assert np.allclose(K, [1.0, math.sqrt(3)], atol=1e-9)
     riccati = lmi.A.T @ P + P @ lmi.A - P @ lmi.B @ lmi.B.T @ P + np.eye(2)
     assert np.abs(riccati).max() < 1e-9
-    custom = lmi.make_problem(lqr_Q=np.diag([4.0, 1.0]), lqr_R=2.0, b0=1e-3, n_refine=3)
-    assert custom.k0[0] == 1e-3 and lmi_block(custom).n_refine == 3
+    custom = lmi.make_model(lqr_Q=np.diag([4.0, 1.0]), lqr_R=2.0, b0=1e-3, n_refine=3)
+    assert custom.k0[0] == 1e-3 and custom.lmi_refine == 3
     Pc = lmi.ellipse(custom.k0)[1]
-    assert np.allclose(custom.k0[4:6], (lmi.B.T @ Pc) / 2.0)
+    assert np.allclose(custom.k0[4:6], (lmi.B.T @ Pc).ravel() / 2.0)
     for bad in ({"rate_limit": 0.0}, {"b0": -1.0}, {"gamma_R": 0.0}, {"mu": 0.0}):
         with pytest.raises(ProblemError):
-            lmi.make_problem(**bad)
-    names = SafetyFilter(problem, "daqp", 0.01).report_names
+            lmi.make_model(**bad)
+    names = SafetyFilter(model, "daqp", 0.01).report_names
     assert names == tuple(f"R{i}.{n}" for i in (1, 2, 3)
                           for n in ("eig0", "eig1", "lambda_min_exact", "rounds"))
 
@@ -109,7 +115,7 @@ def test_violations_and_ellipse_helpers() -> None:
         G = rng.normal(size=(2, 2))
         P = G @ G.T + 0.1 * np.eye(2)
         b = rng.uniform(0.01, 2.0)
-        k = lmi.PACKING.pack(b=b, P=P, K=np.zeros((1, 2)))
+        k = _k(b, P, np.zeros(2))
         R3 = P - np.diag([2 * b, 0.0])
         # R3 ⪰ 0 ⇔ the ellipse {½xᵀPx ≤ b} lies inside |x1| ≤ 1 (eq. 23–24)
         assert (lmi.x1_extent(k) <= 1.0 + 1e-12) == (np.linalg.eigvalsh(R3)[0] >= -1e-12)
@@ -118,63 +124,35 @@ def test_violations_and_ellipse_helpers() -> None:
 # ------------------------------------------------------------------ derivative checks
 def _random_k(rng: np.random.Generator) -> np.ndarray:
     G = rng.normal(size=(2, 2))
-    return lmi.PACKING.pack(b=rng.uniform(0.0, 2.0), P=G @ G.T + np.eye(2),
-                            K=rng.normal(size=(1, 2)))
+    return _k(rng.uniform(0.0, 2.0), G @ G.T + np.eye(2), rng.normal(size=2))
 
 
-@pytest.mark.parametrize("lmi_class", [lmi.LyapunovLmi, lmi.InputLmi, lmi.StateLmi])
-def test_every_dR_dk_of_the_example_matches_finite_differences(lmi_class) -> None:
-    """Central differences, h = 1e-6: R is a polynomial of degree ≤ 3 in k (2b·KᵀK), so the
-    truncation error is ≤ h²·|∂³R| ≈ 1e-11 and rounding ≈ 1e-10; tolerance 1e-7."""
-    c = lmi_class()
-    c.set_dims(6)
+def test_derived_derivatives_of_the_example_match_finite_differences() -> None:
+    """∂h/∂x, ∂h/∂k and every ∂R_i/∂k_l the library derives, against central differences
+    (h = 1e-6): R is a polynomial of degree ≤ 3 in k (2b·KᵀK), so the truncation error is
+    ≤ h²·|∂³R| ≈ 1e-11 and rounding ≈ 1e-10; tolerance 1e-6 relative to 1 + |derivative|."""
+    model = lmi.make_model()
     rng = np.random.default_rng(11)
-    for _ in range(5):
-        k = _random_k(rng)
-        R, dR, dRt = np.zeros((2, 2)), np.zeros((6, 2, 2)), np.zeros((2, 2))
-        c.evaluate(k, 0.0, R, dR, dRt)
-        R_only = np.zeros((2, 2))
-        c.value(k, 0.0, R_only)
-        assert np.array_equal(R, R_only) and np.array_equal(R, R.T)
-        for l in range(6):
-            e = np.zeros(6)
-            e[l] = 1e-6
-            Rp, Rm = np.zeros((2, 2)), np.zeros((2, 2))
-            c.value(k + e, 0.0, Rp)
-            c.value(k - e, 0.0, Rm)
-            assert np.abs(dR[l] - (Rp - Rm) / 2e-6).max() < 1e-7, (c.name, lmi.PARAM_NAMES[l])
-        assert not dR[[l for l in range(6) if c.depends_on and l not in c.depends_on]].any()
+    for _ in range(10):
+        checks = check_jacobians(model, rng.normal(size=2), _random_k(rng), 0.0)
+        assert {c.constraint for c in checks} >= {"h", "R1[0,1]", "R2[1,1]", "R3[0,0]"}
+        for check in checks:
+            assert check.ok, check
 
 
-def test_closed_form_derivatives_match_the_dual_matrix_helpers() -> None:
-    """The model's hand-written ∂R_i/∂k_l equal the generic forward-mode helpers'."""
+def test_the_lmis_are_the_paper_s_matrices() -> None:
+    """R1 = −P(A − BK) − (A − BK)ᵀP, R2 = P − 2b KᵀK, R3 = P − diag(2b, 0) (eq. 20, 22, 24)."""
+    fn = derivative_functions(lmi.make_model())
     rng = np.random.default_rng(13)
-    for _ in range(5):
+    for _ in range(20):
         k = _random_k(rng)
-        d = lmi.PACKING.dual(k)
-        b, P, K = d["b"], d["P"], d["K"]
+        b, P = lmi.ellipse(k)
+        K = k[4:6].reshape(1, 2)
         acl = lmi.A - lmi.B @ K
-        duals = [-(P @ acl) - acl.T @ P, P - 2.0 * b * (K.T @ K),
-                 P - b * np.diag([2.0, 0.0])]
-        for c, dual in zip((lmi.LyapunovLmi(), lmi.InputLmi(), lmi.StateLmi()), duals,
-                           strict=True):
-            R, dR = np.zeros((2, 2)), np.zeros((6, 2, 2))
-            c.evaluate(k, 0.0, R, dR, np.zeros((2, 2)))
-            assert np.allclose(R, dual.value, atol=1e-13)
-            assert np.allclose(dR, dual.d, atol=1e-13)
-
-
-def test_barrier_gradients_match_finite_differences() -> None:
-    piece = lmi.EllipseBarrier(-1.0, 1.0, 5.0)
-    rng = np.random.default_rng(12)
-    for _ in range(5):
-        k, x = _random_k(rng), rng.normal(size=2)
-        gx = [(piece.value(x + e, k, 0) - piece.value(x - e, k, 0)) / 2e-6
-              for e in 1e-6 * np.eye(2)]
-        gk = [(piece.value(x, k + e, 0) - piece.value(x, k - e, 0)) / 2e-6
-              for e in 1e-6 * np.eye(6)]
-        assert np.allclose(piece.grad_x(x, k, 0), gx, atol=1e-7)
-        assert np.allclose(piece.grad_k(x, k, 0), gk, atol=1e-7)
+        paper = [-(P @ acl) - acl.T @ P, P - 2.0 * b * (K.T @ K), P - np.diag([2.0 * b, 0.0])]
+        v = np.asarray(fn.values(np.zeros(2), k, 0.0, np.zeros(0)), dtype=float).ravel()[1:]
+        for i, R in enumerate(paper):
+            assert np.allclose(v[4 * i:4 * i + 4].reshape(2, 2).T, R, atol=1e-13)
 
 
 # ---------------------------------------------------------- the sampled-data barrier row
@@ -190,16 +168,11 @@ def test_sampled_row_is_sufficient_for_the_exact_one_step_inequality(seed, dt, g
     """
     rng = np.random.default_rng(seed)
     kappa = 5.0
-    piece = lmi.EllipseBarrier(-1.0, 1.0, kappa)
+    flt = _row_filters(dt, gamma)
     k = _random_k(rng)
     x = rng.normal(scale=rng.uniform(0.01, 2.0), size=2)
-    layout = Layout(n_x=2, n_u=1, n_k=6, n_kd=6)
-    ctx = StepContext(layout, dt)
-    ctx.load(x, k, 0.0)
-    h = piece.value(x, k, 0.0)
-    group = MinBarrier([piece], Linear(gamma))
-    A, lo, hi = np.zeros((1, 7)), np.zeros(1), np.zeros(1)
-    piece.fill_rows(ctx, h, True, group, A, lo, hi)
+    A, lo, _ = flt.rows_at(x, k, 0.0)
+    h = float(k[0] - 0.5 * x @ lmi.ellipse(k)[1] @ x)
     u = rng.uniform(-1.0, 1.0)
     kdot = np.concatenate([[0.0], rng.uniform(-kappa, kappa, 3), rng.normal(size=2)])
     z = np.concatenate([[u], kdot])
@@ -211,9 +184,14 @@ def test_sampled_row_is_sufficient_for_the_exact_one_step_inequality(seed, dt, g
     P_next = lmi.ellipse(k_next)[1]
     f = np.array([0.5 * dt * dt, dt])
     assume(f @ P_next @ f >= 0.0)
-    h_next = piece.value(x_next, k_next, 0.0)
+    h_next = float(k_next[0] - 0.5 * x_next @ P_next @ x_next)
     scale = 1.0 + abs(h) + abs(lo[0]) * dt + abs(k_next).max()
     assert h_next >= h - dt * gamma * h - 1e-12 * scale
+
+
+@functools.cache
+def _row_filters(dt: float, gamma: float) -> SafetyFilter:
+    return SafetyFilter(lmi.make_model(gamma_h=gamma, gamma_R=min(gamma, 5.0)), dt=dt)
 
 
 # --------------------------------------------------------------------------- closed loop
@@ -225,8 +203,8 @@ def test_closed_loop_is_safe_at_every_sample(setting: str, backend: str, dt: flo
     (OSQP's polished or tight-ADMM answers reach 1 + 6e-8); the exact DAQP to 1e-12. The other
     limits are checked exactly (|x1| to 1e-9).
     """
-    problem, traj = lmi_run(setting, backend, dt)
-    lam = lambda_min_every_sample(problem, traj)
+    model, traj = lmi_run(setting, backend, dt)
+    lam = lambda_min_every_sample(model, traj)
     assert lam.min() >= 0.0, lam.min()
     eig0 = traj.reports[:-1, [i for i, n in enumerate(traj.report_names) if n.endswith("eig0")]]
     assert eig0.min() >= 0.0
@@ -240,7 +218,7 @@ def test_closed_loop_is_safe_at_every_sample(setting: str, backend: str, dt: flo
 @pytest.mark.parametrize("dt", STEP_SIZES)
 def test_trajectory_reproduces_fig_4_and_5_qualitatively(dt: float) -> None:
     """The ellipse D_h(k) grows from a point and deforms while staying inside |x1| ≤ 1."""
-    _problem, traj = lmi_run("default", "daqp", dt)
+    _model, traj = lmi_run("default", "daqp", dt)
     b = traj.k[:, 0]
     assert b[0] == 1e-6 and b[-1] > 1e5 * b[0]                    # grows by > 5 decades
     extents = np.array([lmi.x1_extent(k) for k in traj.k])
@@ -264,20 +242,27 @@ def test_plain_cuts_are_not_enough_and_refinement_fixes_it() -> None:
     """Without refinement (n_refine = 0) and μ = 0.001, the guard has to backtrack, h goes
     far below zero and x1 leaves [−1, 1] — the failure the issue measured; the default
     refinement keeps every limit."""
-    problem = lmi.make_problem(mu=0.001, n_refine=0)
-    traj = simulate(SafetyFilter(problem, "daqp", 0.01), lmi.X0, lmi.HORIZON,
-                    lmi.reference().value)
+    traj = simulate(SafetyFilter(lmi.make_model(mu=0.001, n_refine=0), "daqp", 0.01), lmi.X0,
+                    lmi.HORIZON, lmi.reference().value)
     assert (traj.guard_scale < 1).sum() > 10
     assert traj.h.min() < -0.1 and np.abs(traj.x[:, 0]).max() > 1.05
     _, refined = lmi_run("stress_mu0.001_g5", "daqp", 0.01)
     assert (refined.guard_scale < 1).sum() == 0 and np.abs(refined.x[:, 0]).max() <= 1.0
 
 
-def test_published_row_goes_negative_and_the_sampled_row_does_not() -> None:
-    """At x = 0 the published row (eq. 9) does not see u: h < 0 after one held step."""
-    problem = lmi.make_problem(sampled=False)
-    traj = simulate(SafetyFilter(problem, "daqp", 0.01), lmi.X0, 0.5, lmi.reference().value)
+def test_published_row_goes_negative_unless_made_sample_exact() -> None:
+    """At x = 0 the published row (eq. 9) does not see u: h < 0 after one held step. The
+    hand-derived sampled-data row keeps h ≥ 0, and so does the published row with the
+    library's one-step check (no derivation needed)."""
+    model = lmi.make_model(sampled=False)
+    traj = simulate(SafetyFilter(model, "daqp", 0.01, sample_exact=False), lmi.X0, 0.5,
+                    lmi.reference().value)
     assert traj.h[1] < 0.0 and traj.h.min() < -1e-4
+    checked = simulate(SafetyFilter(model, "daqp", 0.01), lmi.X0, lmi.HORIZON,
+                       lmi.reference().value)
+    assert checked.h.min() >= -5e-8 and checked.safe.all()
+    assert set(checked.status[:-1]) == {"optimal"} and checked.rounds.sum() > 0
+    assert lambda_min_every_sample(model, checked).min() >= 0.0
     _, sampled = lmi_run("default", "daqp", 0.01)
     assert sampled.h.min() >= 0.0
 
@@ -293,11 +278,11 @@ def test_tracking_sensitivity_to_mu_and_gamma() -> None:
     grid = {}
     for mu in (0.001, 0.01, 0.2, 1.0):
         for gamma in (2.0, 5.0, 10.0):
-            problem = lmi.make_problem(mu=mu, gamma_h=gamma, gamma_R=gamma)
-            traj = simulate(SafetyFilter(problem, "daqp", 0.01), lmi.X0, lmi.HORIZON,
+            model = lmi.make_model(mu=mu, gamma_h=gamma, gamma_R=gamma)
+            traj = simulate(SafetyFilter(model, "daqp", 0.01), lmi.X0, lmi.HORIZON,
                             lmi.reference().value)
             assert np.abs(traj.x[:, 0]).max() <= 1.0
-            assert lambda_min_every_sample(problem, traj).min() >= 0.0
+            assert lambda_min_every_sample(model, traj).min() >= 0.0
             grid[mu, gamma] = tracking_rms(traj)
     best = min(grid.values())
     assert grid[0.2, 5.0] <= 1.05 * best

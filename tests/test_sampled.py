@@ -14,7 +14,6 @@ import math
 import runpy
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 import pytest
 

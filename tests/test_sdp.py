@@ -14,7 +14,7 @@ import clarabel
 import numpy as np
 import pytest
 from conftest import BACKENDS
-from test_lmi import triple_integrator_problem
+from test_lmi import triple_integrator_model
 from test_models_lmi import SETTINGS, lambda_min_every_sample, lmi_run, tracking_rms
 
 from pcbf_rt import SafetyFilter, SolverOptions, simulate
@@ -30,11 +30,11 @@ def sampled_states(n: int = 40, seed: int = 5) -> list[tuple]:
     """(x, k, t, u_ref) with every R_i(k) ≻ 0 and x ∈ D_h(k), near the trajectories' k."""
     rng = np.random.default_rng(seed)
     ks = np.vstack([lmi_run(s, "daqp", 0.01)[1].k for s in SETTINGS])
-    blk = lmi.make_problem().blocks[0]
+    flt = SafetyFilter(lmi.make_model(), dt=0.01)
     out: list[tuple] = []
     while len(out) < n:
         k = ks[rng.integers(len(ks))] * (1 + 0.05 * rng.normal(size=6))
-        if blk.guard_margin(k, 0.0) <= 0.0:
+        if flt.values(np.zeros(2), k, 0.0)[2] <= 0.0:  # min(h, λ_min R_i) at x = 0
             continue
         b, P = lmi.ellipse(k)
         d = rng.normal(size=2)
@@ -60,7 +60,7 @@ def test_svec_order_is_clarabels_upper_triangle_by_columns() -> None:
     assert np.allclose(scale, [1, np.sqrt(2), 1, np.sqrt(2), np.sqrt(2), 1])
 
 
-@pytest.mark.parametrize("make", [lambda: lmi.make_problem(), triple_integrator_problem],
+@pytest.mark.parametrize("make", [lambda: lmi.make_model(), triple_integrator_model],
                          ids=["2x2", "3x3"])
 def test_three_sdp_solvers_agree(make) -> None:
     """Native Clarabel, cvxpy + Clarabel and cvxpy + SCS on the same sampled steps.
@@ -73,7 +73,7 @@ def test_three_sdp_solvers_agree(make) -> None:
     rng = np.random.default_rng(2)
     problem = make()
     flt = SafetyFilter(problem, "daqp", 0.01)
-    n = problem.n_x
+    n = flt.layout.n_x
     traj = simulate(flt, np.zeros(n), 1.5, lambda t: 0.5 + np.cos(6 * t))
     for i in rng.choice(traj.steps, 12, replace=False):
         x, k, t, ur = traj.x[i], traj.k[i], float(traj.t[i]), traj.u_ref[i]
@@ -94,7 +94,7 @@ def test_refinement_shrinks_the_gap_to_the_sdp_on_sampled_states(backend: str) -
     O(ν·1e-8) for multipliers ν = O(1). OSQP and ProxSuite reach 2e-6 on the converged
     step (their own feasibility tolerance), the exact solvers 1e-6.
     """
-    sdp = exact_filter(lmi.make_problem(), 0.01, solver_options=EXACT)
+    sdp = exact_filter(lmi.make_model(), 0.01, solver_options=EXACT)
     states = sampled_states()
     # the bound holds to the solvers' accuracy: exact active-set / interior point 1e-8,
     # OSQP and ProxSuite (measured 6.4e-7 and 1.8e-7) 2e-6
@@ -102,7 +102,7 @@ def test_refinement_shrinks_the_gap_to_the_sdp_on_sampled_states(backend: str) -
     reference = [solve_step(sdp, *s) for s in states]
     worst = []
     for n_refine, tol in ((0, 1e-6), (1, 1e-6), (3, 1e-6), (10, 1e-6), (60, 1e-8)):
-        flt = SafetyFilter(lmi.make_problem(n_refine=n_refine), backend, 0.01)
+        flt = SafetyFilter(lmi.make_model(n_refine=n_refine), backend, 0.01)
         flt.block("lmi").tol = tol  # the filter's compiled copy of the LMI block
         gaps = []
         for s, (z_sdp, f_sdp) in zip(states, reference, strict=True):
@@ -133,7 +133,7 @@ def test_exact_filter_trajectory_and_rms_side_by_side(setting: str) -> None:
     Per-step |u_cut − u_SDP| along the two closed loops stays ≤ 1e-3 (default refinement
     leaves ≤ 2e-5 per step; the trajectories then drift apart by that much).
     """
-    problem = lmi.make_problem(**SETTINGS[setting])
+    problem = lmi.make_model(**SETTINGS[setting])
     traj = simulate(exact_filter(problem, 0.01), lmi.X0, lmi.HORIZON, lmi.reference().value)
     assert lambda_min_every_sample(problem, traj).min() >= 0.0
     assert np.abs(traj.x[:, 0]).max() <= 1.0 and traj.h.min() >= -1e-3
@@ -145,7 +145,7 @@ def test_exact_filter_trajectory_and_rms_side_by_side(setting: str) -> None:
 
 def test_clarabel_is_set_up_once_and_updated_in_place() -> None:
     backend = SdpBackend("clarabel", EXACT)
-    flt = SafetyFilter(lmi.make_problem(), backend, 0.01, max_refine_rounds=0)
+    flt = SafetyFilter(lmi.make_model(), backend, 0.01, max_refine_rounds=0)
     x, k, t, ur = sampled_states()[0]
     solve_step(flt, x, k, t, ur)
     solver = backend._clarabel
@@ -153,7 +153,7 @@ def test_clarabel_is_set_up_once_and_updated_in_place() -> None:
     for x, k, t, ur in sampled_states()[1:6]:
         z, _ = solve_step(flt, x, k, t, ur)
         assert backend._clarabel is solver                 # updated, not rebuilt
-        fresh = exact_filter(lmi.make_problem(), 0.01, solver_options=EXACT)
+        fresh = exact_filter(lmi.make_model(), 0.01, solver_options=EXACT)
         assert abs(solve_step(fresh, x, k, t, ur)[0][0] - z[0]) < 1e-12
 
 
@@ -161,7 +161,7 @@ def test_sdp_backend_errors() -> None:
     with pytest.raises(BackendError, match="cvxpy-scs"):
         SdpBackend("mosek")
     with pytest.raises(ProblemError):
-        exact_filter(acc.make_problem(acc.SCENARIOS["stopped_leader"].leader), 0.01)
+        exact_filter(acc.make_model(acc.SCENARIOS["stopped_leader"].leader), 0.01)
 
 
 def test_cvxpy_route_accepts_an_inaccurate_answer_that_keeps_every_lmi() -> None:
@@ -170,7 +170,7 @@ def test_cvxpy_route_accepts_an_inaccurate_answer_that_keeps_every_lmi() -> None
     "AlmostSolved" on the native route, the step is accepted, not relaxed: every step is
     optimal and the closed loop equals the native route's to the solvers' accuracy (measured
     max |Δu| 1.2e-6; 2.6e-2 when that step was relaxed)."""
-    trajs = {s: simulate(exact_filter(lmi.make_problem(), 0.01, solver=s), lmi.X0,
+    trajs = {s: simulate(exact_filter(lmi.make_model(), 0.01, solver=s), lmi.X0,
                          lmi.HORIZON, lmi.reference().value)
              for s in ("clarabel", "cvxpy-clarabel")}
     for traj in trajs.values():

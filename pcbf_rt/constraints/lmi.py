@@ -267,9 +267,14 @@ class LmiRows(LmiLayout):
         return slot
 
     def _add_cuts(self, s: LmiState) -> None:
-        """Cuts of the eigenvectors of M (``_lam_min``'s s.wM, s.VM) with eigenvalue < −tol."""
+        """Cuts of the eigenvectors of M (``_lam_min``'s s.wM, s.VM) with eigenvalue < −tol.
+
+        All of them for r > 2; λ_min's alone for r = 2 (as the closed-form path, which 2×2
+        LMIs normally take).
+        """
+        last = 0 if s.r == 2 else s.r - 1
         for j, lam in enumerate(s.wM.tolist()):  # ascending
-            if lam >= -self.tol or s.used >= s.n_refine:
+            if lam >= -self.tol or s.used >= s.n_refine or j > last:
                 return
             row = s.first_slot + self._slot(s)
             z_row, a_row = self._row_views[row]

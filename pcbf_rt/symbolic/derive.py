@@ -202,7 +202,8 @@ def derive(model: Model, W: ca.DM) -> Derived:
         lmi_D.append(J.T)
         lmi_rhs.append(-L.gamma * vR - ca.jacobian(vR, sy.t))
         sizes.append(R.size1())
-        depends.append(tuple(c for c in range(n_kd) if not all(J[i, c].is_zero() for i in range(J.size1()))))
+        depends.append(tuple(c for c in range(n_kd)
+                             if not all(J[i, c].is_zero() for i in range(J.size1()))))
         Rn = ca.substitute(R, ca.vertcat(sy.k, sy.t), ca.vertcat(k_next, t_next))
         if R.size1() <= 2:
             lam_now.append(_lam_min(R))

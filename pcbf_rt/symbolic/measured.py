@@ -74,14 +74,14 @@ def next_range(model: Model, w: SX) -> tuple[SX, SX]:
 
 
 def _plus(base: SX, scale: SX, bound: float) -> SX:
-    """base + scale·bound, with ±inf bounds kept infinite (no 0·inf)."""
+    """Base + scale·bound, with ±inf bounds kept infinite (no 0·inf)."""
     if math.isinf(bound):
         return SX(bound)
     return base + scale * bound
 
 
 def rate_term(model: Model, phi: SX, what: str) -> SX:
-    """min over admissible ẇ of (∂φ/∂w)·ẇ: the measured inputs' share of φ̇ at its worst.
+    """Min over admissible ẇ of (∂φ/∂w)·ẇ: the measured inputs' share of φ̇ at its worst.
 
     Raises:
         ProblemError: If φ depends on a measured input whose rate is not declared.
@@ -106,8 +106,11 @@ def rate_term(model: Model, phi: SX, what: str) -> SX:
 
 
 def worst_next(model: Model, phi: SX) -> tuple[SX, SX]:
-    """(w, w⁺) for the one-step value of φ: w⁺ per coordinate at the end of its next range
-    that makes φ smallest (by the sign of ∂φ/∂w_l at the current sample)."""
+    """(w, w⁺) for the one-step value of φ.
+
+    w⁺ takes, per coordinate, the end of its next range that makes φ smallest (by the sign
+    of ∂φ/∂w_l at the current sample).
+    """
     ws, nexts = [], []
     for m in model.measured_inputs:
         ws.append(m.sym)

@@ -9,6 +9,7 @@ registered once, and a step's evaluation is one call with no argument conversion
 from __future__ import annotations
 
 from collections.abc import Callable
+
 import casadi as ca
 import numpy as np
 
