@@ -1,4 +1,4 @@
-"""The callable front end's evaluator: the evaluation contract (:mod:`pcbf_rt.evaluation`) in Python.
+"""The callable front end's evaluator: the evaluation contract (:mod:`pcbf_rt.evaluation`).
 
 It writes the same buffers as the symbolic evaluator, from the user's callables: the rows of
 eq. 9 for every piece (with activity) and ρ, the LMIs' R, ∂R/∂k and right-hand sides, and,
@@ -10,6 +10,7 @@ f(x) + g(x)u) and k⁺ = retract(k, dt·k̇). Every failure of a user function i
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -25,9 +26,9 @@ def _a(alpha: ClassKFunction, y: float) -> float:
     return alpha.gamma * y if type(alpha) is Linear else float(alpha(y))
 
 
-def _call(name: str, fn: object, *args: object) -> object:
+def _call(name: str, fn: Any, *args: object) -> Any:
     try:
-        return fn(*args)  # type: ignore[operator]
+        return fn(*args)
     except PcbfError:
         raise
     except Exception as exc:  # a user function may raise anything: name its owner
@@ -151,17 +152,17 @@ class CallableEvaluator(Evaluator):
                 out.D[row] = d
                 out.E[row] = float(out.A[row] @ z) - (out.lo[row] - self.view("s")[row]) - d
         off = 0
-        for i, (c, R) in enumerate(zip(p.lmis, self._R, strict=True)):
-            _call(c.name, c.value, kn, t1, R)
+        for i, (lc, R) in enumerate(zip(p.lmis, self._R, strict=True)):
+            _call(lc.name, lc.value, kn, t1, R)
             g = len(p.rho) + i
-            if c.size == 2:
+            if lc.size == 2:
                 out.g[g] = lam_min2((R[0, 0], R[0, 1], R[1, 1]))
-            elif c.size == 1:
+            elif lc.size == 1:
                 out.g[g] = float(R[0, 0])
             else:
                 out.g[g] = math.nan
-                out.R_next[off:off + c.size * c.size] = R.reshape(-1)
-                off += c.size * c.size
+                out.R_next[off:off + lc.size * lc.size] = R.reshape(-1)
+                off += lc.size * lc.size
         out.k_next[:] = kn
         out.x_next[:] = xn
 

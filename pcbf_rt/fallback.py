@@ -23,7 +23,7 @@ import numpy as np
 
 from pcbf_rt.backends.base import Backend, QpStatus, SolverOptions, make_backend
 from pcbf_rt.compiler import CompiledQP
-from pcbf_rt.constraints.base import FloatArray
+from pcbf_rt.constraints.base import FloatArray, IntArray
 from pcbf_rt.errors import InfeasibleError
 from pcbf_rt.record import InfeasiblePolicy, StepStatus
 from pcbf_rt.relax import SlackQP
@@ -38,8 +38,8 @@ class Fallback:
     """
 
     def __init__(self, qp: CompiledQP, policy: InfeasiblePolicy, backend_name: str,
-                 options: SolverOptions | None, barrier_rows: FloatArray,
-                 input_rows: FloatArray) -> None:
+                 options: SolverOptions | None, barrier_rows: IntArray,
+                 input_rows: IntArray) -> None:
         """Prepare the fallback for ``qp`` (the relaxation is compiled on first use).
 
         Args:

@@ -89,6 +89,30 @@ class FilterParts:
     _spec: RecordSpec
     _snap: FloatArray
     _big_lmis: list[tuple[int, int]]
+    _outputs: Outputs
+    _lmi_data: FloatArray
+    _qp_initial: tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+    _eval_rows: Callable[[], None]
+    _eval_next: Callable[[], None]
+    _stats: FloatArray
+    _kdot: FloatArray
+    _u_slice: slice
+    _pieces: FloatArray
+    _reports: FloatArray
+    _k: FloatArray
+    _k_bytes: memoryview
+    _k_next_bytes: memoryview
+    _x: FloatArray
+    _uref: FloatArray
+    _w: FloatArray
+    _t: FloatArray
+    _x_flat: memoryview[float]
+    _uref_flat: memoryview[float]
+    _n_x: int
+    _n_u: int
+    _n_w: int
+    _scratch_pair: tuple[Evaluator, Outputs]
+    safe_tol: float
     last: StepRecord | None
 
     @property

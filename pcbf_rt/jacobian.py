@@ -126,13 +126,23 @@ def _check_model(model: Any, x: Any, k: Any, t: float, w: Any, eps: float,
 
     jx, jk, jt, jw = (np.asarray(m, dtype=np.float64).reshape(len(fn.names), -1)
                       for m in fn.derivatives(x, k, t, w))
+    def in_x(i: int) -> Callable[[float], FloatArray]:
+        return lambda e: val(x + e * np.eye(x.size)[i], k, t, w)
+
+    def in_k(l: int) -> Callable[[float], FloatArray]:
+        return lambda e: val(x, along(l, e), t, w)
+
+    def in_w(i: int) -> Callable[[float], FloatArray]:
+        return lambda e: val(x, k, t, w + e * np.eye(w.size)[i])
+
+    def in_t(e: float) -> FloatArray:
+        return val(x, k, t + e, w)
+
     cols = {
-        "x": (jx, [fd(lambda e, i=i: val(x + e * np.eye(x.size)[i], k, t, w))
-                   for i in range(x.size)]),
-        "k": (jk, [fd(lambda e, l=l: val(x, along(l, e), t, w)) for l in range(fn.n_kd)]),
-        "t": (jt, [fd(lambda e: val(x, k, t + e, w))]),
-        "w": (jw, [fd(lambda e, i=i: val(x, k, t, w + e * np.eye(w.size)[i]))
-                   for i in range(w.size)]),
+        "x": (jx, [fd(in_x(i)) for i in range(x.size)]),
+        "k": (jk, [fd(in_k(l)) for l in range(fn.n_kd)]),
+        "t": (jt, [fd(in_t)]),
+        "w": (jw, [fd(in_w(i)) for i in range(w.size)]),
     }
     out = []
     for wrt, (derived, columns) in cols.items():

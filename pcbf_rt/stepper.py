@@ -296,7 +296,7 @@ def concat(parts: list[Trajectory]) -> Trajectory:
     first = parts[0]
     fields = ("t", "x", "k", "w", "u_ref", "u", "kdot", "pieces", "h", "rho", "safe", "solve_us",
               "slack", "guard_scale", "deadline_missed", "iterations", "rounds", "reports")
-    joined = {f: np.concatenate([getattr(p, f) for p in parts]) for f in fields}
+    joined: dict[str, Any] = {f: np.concatenate([getattr(p, f) for p in parts]) for f in fields}
     return Trajectory(
         **joined, status=[s for p in parts for s in p.status],
         signals={k: np.concatenate([p.signals[k] for p in parts]) for k in first.signals},

@@ -65,12 +65,13 @@ def test_when_no_k_step_can_keep_rho_the_step_says_so_and_k_recovers() -> None:
         flt(x, [0.0], i * 0.01)
         records.append(flt.last)
         x = flt.predicted_state()
-    jump = next(i for i, r in enumerate(records) if r.status is StepStatus.UNSAFE)
+    jump = next(i for i, r in enumerate(records) if r.status is not StepStatus.OPTIMAL)
     assert jump == 49  # the step whose k⁺ is checked at t = 0.5, after the jump
     rec = records[jump]
     # the exact one-step condition cannot be met (ρ's gradient is 0 at k = c): the step was
-    # relaxed, and the guard says that no k-step keeps ρ
-    assert rec.safe and rec.qp_status.value == "infeasible"
+    # relaxed (and says so), and the guard says that no k-step keeps ρ
+    assert rec.safe and rec.status is StepStatus.RELAXED
+    assert rec.qp_status.value == "infeasible"
     assert "guard: no k-step keeps the parameter constraints" in rec.error
     # the samples after the jump are outside D_ρ and reported so, until the ρ row with its
     # one-step margin has pulled k back (measured: two steps); none is reported optimal

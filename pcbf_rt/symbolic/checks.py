@@ -7,7 +7,7 @@ it may depend on (the table of :mod:`pcbf_rt.symbolic.model`).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 
@@ -69,9 +69,9 @@ def check_dependence(model: Model) -> None:
         _scalar(c.expr, f"parameter constraint {c.name!r}")
         _check(model, c.expr, f"parameter constraint {c.name!r}", ("k", "t", "w"))
     for L in model.lmis:
-        r, c = L.R.shape
-        if r != c or r < 1:
-            raise ProblemError(f"LMI {L.name!r} must be a square matrix, got {r}×{c}")
+        n_r, n_c = L.R.shape
+        if n_r != n_c or n_r < 1:
+            raise ProblemError(f"LMI {L.name!r} must be a square matrix, got {n_r}×{n_c}")
         _check(model, L.R, f"LMI {L.name!r}", ("k", "t"))
     row_groups = ("x", "k", "t", "w", "dt", "imposed")
     for p in model.pieces:
@@ -95,7 +95,7 @@ def _check_row(model: Model, row: Row, what: str, allowed: tuple[str, ...]) -> N
         _check(model, as_sx(row.kdot), what, allowed)
 
 
-def as_sx(value: object) -> SX:
+def as_sx(value: Any) -> SX:
     """``value`` as an SX: expressions, numbers, arrays, and (nested) lists of either."""
     if isinstance(value, SX):
         return value

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 
@@ -126,7 +127,11 @@ def derive(model: Model, W: ca.DM) -> Derived:
         """``e`` with the :meth:`Model.imposed` flags replaced by the activity rule."""
         return ca.substitute([SX(e)], flag_syms, flag_vals)[0] if flag_syms else SX(e)
 
-    a_rows, lo_rows, hi_rows, chk, specs = [], [], [], [], []
+    a_rows: list[SX] = []
+    lo_rows: list[SX] = []
+    hi_rows: list[SX] = []
+    chk: list[SX] = []
+    specs: list[RowSpec] = []
     d_rows, e_rows = [], []
     x_next = _rk4(f, g, sy, sy.z[:n_u])
     k_next = _retract(model, sy.k, sy.dt * sy.z[n_u:])
@@ -148,7 +153,7 @@ def derive(model: Model, W: ca.DM) -> Derived:
             lo = ca.if_else(imposed, lo, -INF)
         checked = phi is not None
         if checked:
-            assert alpha is not None
+            assert alpha is not None and phi is not None
             d = one_step(phi, alpha, with_x)
             d_rows.append(ca.if_else(imposed, d, INF))
             e_rows.append(ca.if_else(imposed, ca.mtimes(a, sy.z) - lo0 - d, 0))
@@ -252,7 +257,7 @@ def _dense(parts: list[SX]) -> SX:
     return ca.densify(ca.vertcat(*parts)) if parts else SX(0, 1)
 
 
-def _const(e: object) -> float:
+def _const(e: Any) -> float:
     """The value of a constant bound, NaN for an expression."""
     sx = SX(e)
     return float(sx) if sx.is_constant() else math.nan

@@ -223,7 +223,7 @@ class Model:
         lo_v = np.broadcast_to(np.asarray(-math.inf if lo is None else lo, float), (n,))
         hi_v = np.broadcast_to(np.asarray(math.inf if hi is None else hi, float), (n,))
         if lo is not None or hi is not None:
-            self.polytope = InputPolytope.box(lo_v, hi_v)
+            self.polytope = InputPolytope.box(lo_v.tolist(), hi_v.tolist())
         self.version += 1
         return self.u
 

@@ -9,6 +9,7 @@ registered once, and a step's evaluation is one call with no argument conversion
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -27,17 +28,17 @@ class SymbolicEvaluator(Evaluator):
         self.derived = derived
         self._rbuf, self._rows = derived.rows_fn.buffer()
         self._nbuf, self._next = derived.next_fn.buffer()
-        self._rbuf.set_arg(0, memoryview(self.inp))
-        self._nbuf.set_arg(0, memoryview(self.inp))
+        _register(self._rbuf.set_arg, 0, self.inp)
+        _register(self._nbuf.set_arg, 0, self.inp)
 
     def bind(self, out: Outputs) -> None:
         """Register every output buffer with the two functions (sizes checked first)."""
         super().bind(out)
         for i, arr in enumerate((out.A, out.lo, out.hi, out.A2, out.lo2, out.hi2, out.rec,
                                  out.lmi, out.q, out.stats)):
-            self._rbuf.set_res(i, memoryview(arr.reshape(-1)))
+            _register(self._rbuf.set_res, i, arr)
         for i, arr in enumerate((out.D, out.E, out.g, out.k_next, out.R_next, out.x_next)):
-            self._nbuf.set_res(i, memoryview(arr.reshape(-1)))
+            _register(self._nbuf.set_res, i, arr)
 
     def rows(self) -> None:
         """Evaluate the rows function into the bound buffers."""
@@ -50,6 +51,15 @@ class SymbolicEvaluator(Evaluator):
     def calls(self) -> tuple[Callable[[], None], Callable[[], None]]:
         """The two evaluations as zero-argument C-level callables (the hot path's)."""
         return self._rows, self._next
+
+
+def _register(setter: Any, i: int, arr: np.ndarray) -> None:
+    """Register ``arr`` (contiguous float64, written in place) as argument or result ``i``.
+
+    CasADi's buffer setters take the memory view alone (the stubs' size argument is not part
+    of the Python binding).
+    """
+    setter(i, memoryview(arr.reshape(-1)))  # type: ignore[arg-type]
 
 
 def _gains(model: Model) -> tuple[tuple[str, float], ...]:
