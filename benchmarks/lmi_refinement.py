@@ -1,6 +1,6 @@
 """Cost and accuracy of LMI refinement on the §4.2 example (docs/lmi.md).
 
-For each setting (library default, and the issue's two stress settings) and dt, the closed loop
+For each setting (library default, and two stress settings) and dt, the closed loop
 is replayed with the cut QP for several refinement budgets and with the exact SDP. Reported
 per run: tracking RMS(u − clip(u_ref)), min λ_min(R_i), min h, max |x1|, relaxed steps, cuts
 per step (mean / max), and the per-call wall time of the filter in µs (p50 / p90 / p99,
@@ -31,14 +31,22 @@ SETTINGS = {
 BUDGETS = (0, 1, 3, 10, 30)
 
 
+def lam_min(k: np.ndarray) -> float:
+    """Smallest eigenvalue over R1..R3 (eqs. 20, 22, 24) at parameter k."""
+    b, P = lmi.ellipse(k)
+    K = np.asarray(k, dtype=float)[4:6].reshape(1, 2)
+    Acl = lmi.A - lmi.B @ K
+    Rs = (-P @ Acl - Acl.T @ P, P - 2.0 * b * K.T @ K, P - np.diag([2.0 * b, 0.0]))
+    return min(float(np.linalg.eigvalsh(R)[0]) for R in Rs)
+
+
 def replay(flt: SafetyFilter, dt: float) -> dict:
     """Closed loop with the exact zero-order-hold plant; per-call wall time measured here."""
     ref = lmi.reference()
     x = np.array(lmi.X0, dtype=float)
     steps = round(lmi.HORIZON / dt)
     us, u, uc, xs, h, rounds, relaxed, states = [], [], [], [x.copy()], [], [], 0, []
-    blk = next(b for b in flt.blocks if b.report_names)
-    lam = blk.guard_margin(flt.k, 0.0)
+    lam = lam_min(flt.k)
     names = flt.report_names
     cols = [i for i, n in enumerate(names) if n.endswith(".rounds")]
     for i in range(steps):
@@ -57,7 +65,7 @@ def replay(flt: SafetyFilter, dt: float) -> dict:
         uc.append(min(max(ur, -1.0), 1.0))
         x = np.array([x[0] + dt * x[1] + 0.5 * dt * dt * ui, x[1] + dt * ui])
         xs.append(x.copy())
-        lam = min(lam, blk.guard_margin(flt.k, t + dt))
+        lam = min(lam, lam_min(flt.k))
     xa = np.array(xs)
     return {
         "rms": float(np.sqrt(np.mean((np.array(u) - np.array(uc)) ** 2))),
@@ -82,8 +90,8 @@ def main() -> None:
           f"{'max|x1|':>8s} {'rlx':>4s} {'cuts':>5s} {'max':>4s} "
           f"{'p50µs':>7s} {'p90µs':>7s} {'p99µs':>7s} {'max|u−u_SDP|':>13s}")
     for name, kw in SETTINGS.items():
-        sdp = replay(exact_filter(lmi.make_problem(**kw), dt), dt)
-        probe = exact_filter(lmi.make_problem(**kw), dt, solver_options=SolverOptions(eps=1e-9))
+        sdp = replay(exact_filter(lmi.make_model(**kw), dt), dt)
+        probe = exact_filter(lmi.make_model(**kw), dt, solver_options=SolverOptions(eps=1e-9))
         u_sdp = []
         for x, k, t, ur in sdp["states"]:   # the exact step on the SDP trajectory's states
             probe.reset(k)
@@ -91,17 +99,17 @@ def main() -> None:
             assert probe.last is not None and probe.last.status.value == "optimal"
         rows = [("sdp:clarabel", sdp, 0.0)]
         for solver in ("cvxpy-clarabel", "cvxpy-scs"):
-            flt = exact_filter(lmi.make_problem(**kw), dt, solver=solver)
+            flt = exact_filter(lmi.make_model(**kw), dt, solver=solver)
             run = replay(flt, dt) if dt >= 0.01 else None
             if run is not None:
                 rows.append((f"sdp:{solver}", run, float(np.max(np.abs(
                     np.array(run["u"]) - np.array(sdp["u"]))))))
         for backend in args.backends.split(","):
             for n in BUDGETS:
-                flt = SafetyFilter(lmi.make_problem(n_refine=n, **kw), backend, dt)
+                flt = SafetyFilter(lmi.make_model(n_refine=n, **kw), backend, dt)
                 run = replay(flt, dt)
                 diff = []
-                cut = SafetyFilter(lmi.make_problem(n_refine=n, **kw), backend, dt)
+                cut = SafetyFilter(lmi.make_model(n_refine=n, **kw), backend, dt)
                 for (x, k, t, ur), us in zip(sdp["states"], u_sdp, strict=True):
                     cut.reset(k)
                     diff.append(abs(float(cut(x, ur, t)[0]) - us))

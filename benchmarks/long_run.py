@@ -42,7 +42,7 @@ def _loop(flt: SafetyFilter, calls: int, dt: float, on_step) -> None:
 def run(calls: int, backend: str = "daqp", window: int = 10_000) -> dict:
     """Run ``calls`` filter calls twice (timing pass, then memory pass) and report."""
     dt = 0.01
-    problem = acc.make_problem(SinusoidRamp(2.0, 2.0, 0.5, 1.0))
+    problem = acc.make_model(SinusoidRamp(2.0, 2.0, 0.5, 1.0))
     window = min(window, calls // 4)
     first, last = np.empty(window), np.empty(window)
     state = {"k": None, "min_rho": np.inf, "bad": 0}
@@ -59,7 +59,7 @@ def run(calls: int, backend: str = "daqp", window: int = 10_000) -> dict:
             last[i - (calls - window)] = ns
         state["bad"] += rec.status.value != "optimal"
         state["min_rho"] = min(state["min_rho"], float(rec.rho.min()))
-        # extended-precision replay of the same retraction (AccParameters)
+        # extended-precision replay of the model's retraction (p0 + ξa − ½ξb², v0 + ξb)
         da, db = np.longdouble(dt) * rec.kdot[0], np.longdouble(dt) * rec.kdot[1]
         k_ext = np.array([k_ext[0] + da - 0.5 * db * db, k_ext[1] + db])
 

@@ -1,4 +1,4 @@
-"""Worst solver call against the median, per shipped scenario and backend (issue: deadlines).
+"""Worst solver call against the median, per shipped scenario and backend (deadlines).
 
 "No single call on any shipped scenario may exceed 50× its p50 for solver reasons": this
 replays every config in ``configs/`` with each backend (library defaults), GC off, and reports

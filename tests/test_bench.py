@@ -127,12 +127,14 @@ def _replay(name: str, sc: scenarios.BenchScenario) -> np.ndarray:
 
 
 @pytest.mark.parametrize(("name", "variant"), [*((n, "") for n in scenarios.SCENARIO_NAMES),
-                                               ("lmi_double_integrator", ":nopredict")])
+                                               ("lmi_double_integrator", ":nopredict"),
+                                               ("lmi_double_integrator", ":norefine")])
 def test_floor_solves_the_same_qp_as_the_library(name: str, variant: str) -> None:
-    """floor:daqp and pcbf_rt:daqp (each also without the LMI's predicted cut) give the same
-    u at every step of a whole replay, 1e-9 (measured ≤ 2.1e-13 on the paper's examples, ≤ 3e-14
-    on the others: the same QPs, rounding of rows computed in a different order); the two LMI
-    variants are different algorithms (their u differ by more than 1e-9 somewhere)."""
+    """floor:daqp and pcbf_rt:daqp (each also without the LMI's predicted cut, and without its
+    refinement) give the same u at every step of a whole replay, 1e-9 (measured: 0 on the
+    adaptive cruise, ≤ 1.1e-13 on the LMI example, ≤ 3e-14 on the others: the same QPs,
+    rounding of rows computed in a different order); the LMI variants are different algorithms
+    (their u differ from the default's by more than 1e-9 somewhere)."""
     sc = scenarios.all_scenarios()[name]
     lib, floor = _replay(f"pcbf_rt:daqp{variant}", sc), _replay(f"floor:daqp{variant}", sc)
     assert np.max(np.abs(lib - floor)) <= 1e-9
@@ -146,7 +148,6 @@ def test_sample_exact_rounds_are_exercised_and_mirrored() -> None:
     sc = scenarios.all_scenarios()["unicycle"]
     m = methods.make("pcbf_rt:daqp", sc)
     assert m.filter is not None
-    lat, u = np.zeros(sc.steps, dtype=np.int64), np.zeros((sc.steps, sc.n_u))
     rounds = 0
     x = np.array(sc.x0)
     for i in range(sc.steps):
@@ -197,49 +198,45 @@ def test_cbfpy_agrees_with_the_library_on_the_point_robot_demo(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """cbfpy's own filter and pcbf_rt's on a few thousand states: the replay's and random ones
     in and around the box (robot at rest or moving, the obstacle anywhere outside the robot;
-    states where the CBF-QP is infeasible are drawn again).
-    cbfpy runs in a child process with the environment its demos set (64-bit JAX)."""
+    states where the CBF-QP is infeasible are drawn again)."""
     from pcbf_rt.bench.hand_point_robot import CBFPY_ENV
 
-    for key, value in CBFPY_ENV.items():  # cbfpy warns on import without them
+    for key, value in CBFPY_ENV.items():  # the environment cbfpy's demos set (64-bit JAX)
         monkeypatch.setenv(key, value)
     pytest.importorskip("cbfpy", reason="cbfpy is not installed (pip install 'pcbf_rt[peers]')")
-    code = """
-import numpy as np
-from pcbf_rt import SafetyFilter
-from pcbf_rt.bench import problems, scenarios
-from pcbf_rt.bench.hand_point_robot import CbfpyFilter
-sc = scenarios.all_scenarios()["cbfpy_point_robot"]
-cbf = CbfpyFilter()
-rng = np.random.default_rng(0)
-worst, n, x = 0.0, 0, np.zeros(6)
-flt = SafetyFilter(problems.point_robot_model(), dt=sc.dt)
-w0 = np.array(problems.OBSTACLE)
-for i in range(1000):
-    t = i * sc.dt
-    ur = sc.u_ref(t, x)
-    u = flt(x, ur, t, w0).copy()
-    worst = max(worst, float(np.max(np.abs(u - cbf.step(x, ur, t, w0)))))
-    x, n = sc.plant(x, u), n + 1
-while n < 3000:
-    x = np.concatenate([rng.uniform(-1.1, 1.1, 3), rng.uniform(-1.5, 1.5, 3)])
-    w = np.concatenate([rng.uniform(-2.0, 2.0, 3), rng.uniform(-1.0, 1.0, 3)])
-    if np.linalg.norm(x[:3] - w[:3]) < 0.3:
-        continue
-    ur = rng.uniform(-3.0, 3.0, 3)
-    flt.reset()
-    u = flt(x, ur, 0.0, w).copy()
-    if flt.last.qp_status.value != "solved":  # an infeasible CBF-QP: nothing to compare
-        continue
-    worst = max(worst, float(np.max(np.abs(u - cbf.step(x, ur, 0.0, w)))))
-    n += 1
-print(n, worst)
-"""
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=120, cwd=ROOT)
-    assert out.returncode == 0, out.stderr
-    n, worst = out.stdout.split()
-    assert int(n) == 3000 and float(worst) <= 1e-6, out.stdout
+    import jax
+
+    jax.config.update("jax_enable_x64", True)  # in case JAX was imported before
+    from pcbf_rt.bench import problems
+    from pcbf_rt.bench.hand_point_robot import CbfpyFilter
+    from pcbf_rt.filter import SafetyFilter
+
+    sc = scenarios.all_scenarios()["cbfpy_point_robot"]
+    cbf = CbfpyFilter()
+    rng = np.random.default_rng(0)
+    worst, n, x = 0.0, 0, np.array(sc.x0)
+    flt = SafetyFilter(problems.point_robot_model(), dt=sc.dt)
+    w0 = np.array(problems.OBSTACLE)
+    for i in range(1000):
+        t = i * sc.dt
+        ur = sc.u_ref(t, x)
+        u = flt(x, ur, t, w0).copy()
+        worst = max(worst, float(np.max(np.abs(u - cbf.step(x, ur, t, w0)))))
+        x, n = sc.plant(x, u), n + 1
+    while n < 3000:
+        x = np.concatenate([rng.uniform(-1.1, 1.1, 3), rng.uniform(-1.5, 1.5, 3)])
+        w = np.concatenate([rng.uniform(-2.0, 2.0, 3), rng.uniform(-1.0, 1.0, 3)])
+        if np.linalg.norm(x[:3] - w[:3]) < 0.3:
+            continue
+        ur = rng.uniform(-3.0, 3.0, 3)
+        flt.reset()
+        u = flt(x, ur, 0.0, w).copy()
+        assert flt.last is not None
+        if flt.last.qp_status.value != "solved":  # an infeasible CBF-QP: nothing to compare
+            continue
+        worst = max(worst, float(np.max(np.abs(u - cbf.step(x, ur, 0.0, w)))))
+        n += 1
+    assert worst <= 1e-6, worst
 
 
 def test_a_method_that_cannot_run_is_reported_not_timed(monkeypatch: pytest.MonkeyPatch

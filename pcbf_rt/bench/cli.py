@@ -89,7 +89,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scaling", action="store_true",
                    help="also run the scaling benchmark (dense backends against OSQP)")
     p.add_argument("--extended", action="store_true",
-                   help="scaling: add sizes past the issue's ranges")
+                   help="scaling: add the sizes past the default ranges")
     p.add_argument("--json", metavar="PATH",
                    help="write the results document (JSON); without --json, --markdown and "
                         f"--out both go to {DEFAULT_DIR}/<date>-<machine>[-quick].json/.md")
@@ -97,8 +97,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", metavar="PATH",
                    help="write the latency ECDF PNG (and PATH-scaling.png with --scaling)")
     p.add_argument("--out", metavar="DIR",
-                   help="write <date>-<machine>.json/.md/-latency.png (and -scaling.png) "
-                        "into DIR, e.g. benchmarks/results")
+                   help="write <date>-<machine>.json/.md/-latency.png (and -scaling.png; "
+                        "the stem ends in -quick for --quick) into DIR, e.g. "
+                        "benchmarks/results")
     p.add_argument("--library", default="worktree", metavar="REV",
                    help="library code to measure, frozen at start: 'worktree' (default, a "
                         "copy of the package as it is) or a git revision such as HEAD (its "
@@ -125,7 +126,11 @@ def _clean(obj: Any) -> Any:
 
 def run_from_args(args: argparse.Namespace, out: IO[str], err: IO[str],
                   argv: Sequence[str]) -> int:
-    """Run the harness for parsed ``args``; returns the exit code (0 ok, 2 bad request)."""
+    """Run the harness for parsed ``args``; returns the exit code (0 ok, 2 bad request).
+
+    Prints a short table (per scenario: each method's p50, p99 and p50 over the floor's) and
+    the paths written to ``out``; the full report goes to the Markdown and JSON files.
+    """
     from pcbf_rt.bench import machine, report
     from pcbf_rt.bench.runner import BenchError, Settings, run
     from pcbf_rt.bench.scenarios import SCENARIO_NAMES

@@ -1,5 +1,6 @@
-"""What every hand-written floor of a sample-exact problem shares: one warm DAQP model, the
-sample-exact rounds and the guard, written out as a careful user would (no library calls).
+"""The shared part of the hand-written sample-exact floors: a warm DAQP model, rounds, guard.
+
+Written out as a careful user would (no library calls, only its constants).
 
 A floor subclass owns its QP buffers (``H``, ``q``, ``A``, ``lo``, ``hi``), writes its rows by
 hand in :meth:`SampleExactFloor.fill` with each checked row's lower bound ``lo⁰ + s`` (s its
@@ -81,6 +82,7 @@ class SampleExactFloor:
         rows: QP row index of each checked row, in the order of :meth:`one_step`'s lists.
         s: Margin of each checked row.
         k: The parameter, a list of floats.
+        t: Time of the current step [s].
         n_u: Number of inputs (k̇ is ``z[n_u:]``).
         dt: Control period [s].
     """
@@ -94,15 +96,18 @@ class SampleExactFloor:
         self.k0, self.rows = list(k0), rows
         self.qp = WarmDaqp(H, q, A, lo, hi)
         self.lo = lo
-        self.reset()
+        self._restart()
+
+    def _restart(self) -> None:
+        self.k = list(self.k0)
+        self.s = [0.0] * len(self.rows)
+        self.t = 0.0
+        self.xn: tuple[float, ...] = ()
 
     def reset(self) -> None:
         """Back to k0, no margins, a cold solver."""
-        self.k = list(self.k0)
-        self.s = [0.0] * len(self.rows)
-        self.xn: tuple[float, ...] = ()
-        if hasattr(self, "qp"):
-            self.qp.new()
+        self._restart()
+        self.qp.new()
 
     # ----------------------------------------------------------- per problem
     def fill(self, x: FloatArray, u_ref: FloatArray, t: float, w: FloatArray | None) -> None:

@@ -98,9 +98,11 @@ class LeashFloor(SampleExactFloor):
 
 def unicycle_rk4(x: tuple[float, float, float], v: float, om: float, dt: float
                  ) -> tuple[float, float, float]:
-    """One classic RK4 step of the unicycle under held (v, ω): stages k1…k4 of
-    (v cos θ, v sin θ, ω) at θ, θ + ½dt·ω, θ + ½dt·ω, θ + dt·ω (the positions do not enter),
-    then x + dt/6·(k1 + 2k2 + 2k3 + k4)."""
+    """One classic RK4 step of the unicycle under held (v, ω), the model's x̂⁺.
+
+    Stages k1…k4 of (v cos θ, v sin θ, ω) at θ, θ + ½dt·ω, θ + ½dt·ω, θ + dt·ω (the positions
+    do not enter), then x + dt/6·(k1 + 2k2 + 2k3 + k4).
+    """
     px, py, th = x
     cos, sin = math.cos, math.sin
     a0, a1 = v * cos(th), v * sin(th)

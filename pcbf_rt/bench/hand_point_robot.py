@@ -162,7 +162,7 @@ class CbfpyFilter:
         self.step(np.zeros(6), np.zeros(3), 0.0, np.array(P.OBSTACLE))  # jit compile
 
     def step(self, x: FloatArray, u_ref: FloatArray, t: float, w: FloatArray) -> FloatArray:
-        """cbfpy's filter call on NumPy inputs, its answer back as a NumPy array."""
+        """Cbfpy's filter call on NumPy inputs, its answer back as a NumPy array."""
         return np.asarray(self._filter(x, u_ref, w))
 
     def reset(self) -> None:

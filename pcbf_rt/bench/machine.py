@@ -78,33 +78,26 @@ def _git() -> dict[str, Any]:
     return {"commit": commit, "dirty": dirty}
 
 
-MEASURED_MODULES = ("pcbf_rt", "pcbf_rt.sdp", "pcbf_rt.models.acc", "pcbf_rt.models.lmi",
-                    "pcbf_rt.backends.daqp_", "pcbf_rt.backends.osqp_",
-                    "pcbf_rt.backends.proxsuite_", "pcbf_rt.backends.piqp_",
-                    "pcbf_rt.backends.qpsolvers_")
-"""Library modules the harness measures (imported before the digest is taken)."""
-
-
 def source_digest() -> str:
-    """SHA-256 (first 16 hex digits) of the source of every loaded library module.
+    """SHA-256 (first 16 hex digits) of the library's source as this process imports it.
 
-    Imports :data:`MEASURED_MODULES`, then hashes the files of all loaded ``pcbf_rt`` modules
-    except the harness. Each worker records it when it starts, so a results file shows whether
-    every worker measured the same library code (the work tree may change during a run).
+    Hashes every ``.py`` file of the imported ``pcbf_rt`` package (the frozen copy in a
+    worker) except the harness, by relative path, without importing them: the same files in
+    every worker, whichever modules its methods load, and no solver imports at start-up. Each
+    worker records it when it starts, so a results file shows whether every worker measured
+    the same library code (the work tree may change during a run).
     """
     import hashlib
-    import importlib
 
-    for name in MEASURED_MODULES:
-        importlib.import_module(name)
-    files = sorted({str(getattr(mod, "__file__", "")) for name, mod in list(sys.modules.items())
-                    if (name == "pcbf_rt" or name.startswith("pcbf_rt."))
-                    and not name.startswith("pcbf_rt.bench")} - {""})
-    root = Path(__file__).resolve().parents[1]
+    import pcbf_rt
+
+    root = Path(pcbf_rt.__file__).resolve().parent
     h = hashlib.sha256()
-    for f in files:
-        path = Path(f)
-        h.update(path.resolve().relative_to(root).as_posix().encode())
+    for path in sorted(root.rglob("*.py")):
+        rel = path.relative_to(root.parent).as_posix()
+        if rel.startswith("pcbf_rt/bench/") or "__pycache__" in rel:
+            continue
+        h.update(rel.encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:16]
 

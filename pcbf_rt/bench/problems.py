@@ -87,14 +87,14 @@ def unicycle_reference(t: float, x: FloatArray) -> FloatArray:
 
 
 def obstacle_barrier(p: ca.SX, v: ca.SX, po: ca.SX, vo: ca.SX) -> ca.SX:
-    """cbfpy demo's obstacle barrier: distance − look-ahead closing distance − radii − pad."""
+    """Cbfpy demo's obstacle barrier: distance − look-ahead closing distance − radii − pad."""
     d = ca.norm_2(po - p)
     closing = ca.dot(vo - v, (p - po) / d)
     return d - closing * LOOKAHEAD - OBSTACLE_RADIUS - ROBOT_RADIUS - PADDING
 
 
 def point_robot_model() -> Model:
-    """cbfpy's point-robot obstacle demo as a PCBF-QP with a pinned parameter (module doc)."""
+    """Cbfpy's point-robot obstacle demo as a PCBF-QP with a pinned parameter (module doc)."""
     m = Model("cbfpy_point_robot", mu=POINT_ROBOT_MU, alpha=POINT_ROBOT_GAIN, alpha_rho=1.0)
     z = m.state("px", "py", "pz", "vx", "vy", "vz")
     inf = math.inf
@@ -131,5 +131,5 @@ reading of z_obs as constant over a step is exact)."""
 
 
 def point_robot_reference(t: float, x: FloatArray) -> FloatArray:
-    """cbfpy demo's PD controller u = −Kp(p − p_des) − Kd(v − v_des), Kp = Kd = 1, v_des = 0."""
+    """Cbfpy demo's PD controller u = −Kp(p − p_des) − Kd(v − v_des), Kp = Kd = 1, v_des = 0."""
     return -(x[:3] - point_robot_target(t)) - x[3:]

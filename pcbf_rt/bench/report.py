@@ -46,7 +46,7 @@ def results_table(results: list[dict[str, Any]], scenario: str) -> list[str]:
 
 
 def targets_table(targets: list[dict[str, Any]]) -> list[str]:
-    """The issue's targets: value, limit, met or missed by how much."""
+    """The latency targets: value, limit, met or missed by how much."""
     lines = ["| scenario | target | measured | per repeat | met | missed by |",
              "|---|---|--:|---|---|--:|"]
     for t in targets:
@@ -224,7 +224,7 @@ def _code_line(doc: dict[str, Any]) -> str:
     what = ("the work tree as it was at the start (copied)" if code.get("commit") is None
             else f"git {code.get('library')} = {code['commit']} (with this harness)")
     if code["consistent"]:
-        return (f"- library measured: {what}; source digest (every loaded pcbf_rt module but "
+        return (f"- library measured: {what}; source digest (every source file of pcbf_rt but "
                 f"the harness) {code['source_digests'][0]}, the same in all "
                 f"{code['workers']} worker processes")
     return (f"- **WARNING: the library source changed during the run**: workers saw digests "

@@ -257,7 +257,7 @@ def _measure(s: Settings, groups: dict[str, dict[str, list[str]]], doc: dict[str
     order = {sc: order[sc] for sc in s.scenarios if sc in order}
     doc["results"] = _pool(workers, order)
     doc["targets"] = stats.targets(doc["results"])
-    doc["workers"] = [{k: w[k] for k in ("repeat", "pid", "affinity", "gc", "env",
+    doc["workers"] = [{k: w[k] for k in ("repeat", "pid", "process", "affinity", "gc", "env",
                                          "load_before", "load_after", "wall_s",
                                          "timer_overhead_ns", "source_digest")}
                       for w in workers]
@@ -276,8 +276,8 @@ def _measure(s: Settings, groups: dict[str, dict[str, list[str]]], doc: dict[str
             plan = {"kind": "scaling", "frozen": frozen, "pin": s.pin,
                     "steps": 100 if s.quick else 500, "warmup": 20 if s.quick else 50,
                     "extended": s.extended and not s.quick}
-            if s.quick:  # LMI 6, not 8: OSQP's 8×8 call (≈ 40 ms) alone took 5 of the 30 s
-                plan["sizes"] = {"pieces": [1, 64], "params": [2, 32], "lmi": [2, 6]}
+            if s.quick:  # small LMIs: compiling and replaying a 6×6 one takes seconds alone
+                plan["sizes"] = {"pieces": [1, 64], "params": [2, 32], "lmi": [2, 3]}
             part = _spawn(plan, {}, err)
             scaling_raw.append(part["scaling"])
             digests.append(part["source_digest"])

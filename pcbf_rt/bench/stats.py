@@ -1,4 +1,4 @@
-"""Latency statistics, the per-(scenario, method) result records and the targets of issue 4."""
+"""Latency statistics, the per-(scenario, method) result records and the latency targets."""
 
 from __future__ import annotations
 
@@ -65,7 +65,7 @@ def _target(name: str, scenario: str, value: float, runs: list[float], limit: fl
 
 def targets(results: list[dict[str, Any]], library: str = "pcbf_rt:daqp"
             ) -> list[dict[str, Any]]:
-    """Evaluate the issue's p50 targets per scenario from records measured together.
+    """Evaluate the p50 targets per scenario from records measured together.
 
     Targets: library/floor ≤ 1.5; cvxpy re-solve/library ≥ 100; Clarabel's own SDP
     API/library ≥ 10 (LMI); library p99/p50 ≤ 3. ``value`` is the ratio of the pooled p50s;
