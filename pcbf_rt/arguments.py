@@ -91,13 +91,15 @@ def check_vector(value: Any, size: int, argument: str, out: FloatArray,
     return vals
 
 
-def check_measured(w: Any, layout: Any, out: FloatArray) -> None:
+def check_measured(w: Any, layout: Any, out: FloatArray, scratch: FloatArray) -> None:
     """Copy the measured inputs ``w`` into ``out`` after checking shape, finiteness, bounds.
 
     Args:
         w: Measured inputs, shape (n_w,), or None.
         layout: The problem's :class:`~pcbf_rt.evaluation.ModelLayout` (names and bounds).
         out: Destination, shape (n_w,).
+        scratch: Preallocated buffer of shape (n_w,) that holds the values while the bounds
+            are checked.
 
     Raises:
         InputError: Naming ``w`` (and the measured input whose value is out of its declared
@@ -108,7 +110,7 @@ def check_measured(w: Any, layout: Any, out: FloatArray) -> None:
         raise InputError("w", f"the model {layout.name!r} has no measured inputs; omit w")
     if w is None:
         raise InputError("w", f"required: the measured inputs ({', '.join(names)})")
-    vals = check_vector(w, len(names), "w", np.empty(len(names)))
+    vals = check_vector(w, len(names), "w", scratch)
     for name, v, (lo, hi) in zip(names, vals, layout.measured_bounds, strict=True):
         if not lo <= v <= hi:
             raise InputError("w", f"{name} = {v!r} is outside its declared bounds "

@@ -47,6 +47,9 @@ class CallableEvaluator(Evaluator):
         self._R = [np.zeros((r, r)) for r in sizes]
         self._dR = [np.zeros((layout.n_kd, r, r)) for r in sizes]
         self._dRt = [np.zeros((r, r)) for r in sizes]
+        self._A0 = np.zeros((layout.n_main, layout.n_z))  # the rows as evaluated (E's)
+        self._lo0 = np.zeros(layout.n_main)
+        self._D = np.zeros(layout.n_main)
 
     def _point(self) -> tuple[FloatArray, FloatArray, float, float]:
         return (self.view("x"), self.view("k"), float(self.view("t")[0]),
@@ -89,6 +92,8 @@ class CallableEvaluator(Evaluator):
             out.lo[row] = (-float(_call(c.name, c.grad_t, k, t)) - _a(p.alpha_rho_fn, r)
                            + c.sampled_margin * dt + s[row])
         out.hi[:] = INF
+        np.copyto(self._A0, out.A)
+        np.subtract(out.lo, s[:L.n_main], out=self._lo0)
         lam = self._lmi_rows(k, t)
         np.dot(-2.0 * p.W, self.view("u_ref"), out=out.q[:m])
         out.stats[0] = min([hmin, *rho, *lam])
@@ -119,38 +124,50 @@ class CallableEvaluator(Evaluator):
             off += rr
         return lam
 
+    def _one_step(self, z: FloatArray, D: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """D of every main row at z into ``D`` (+inf where unchecked or not imposed); (k⁺, x̂⁺)."""
+        out = self.out
+        assert out is not None
+        p, L = self.p, self.layout
+        x, k, t, dt = self._point()
+        m = L.n_u
+        np.multiply(z[m:], dt, out=self._dk)
+        p.space.retract(k, self._dk, self._rk)
+        kn = self._rk
+        xn = _rk4(p, x, z[:m], dt)
+        t1 = t + dt
+        D[:] = INF
+        n_p = len(p.barrier)
+        for j, q in enumerate(p.barrier):
+            if L.rows[j].checked and self._lo0[j] > -INF:
+                h = float(out.rec[j])
+                D[j] = (float(_call(q.name, q.value, xn, kn, t1)) - h) / dt + _a(p.alpha_fn, h)
+        for i, c in enumerate(p.rho):
+            if L.rows[n_p + i].checked:
+                r = float(out.rec[2 * n_p + i])
+                r_next = float(_call(c.name, c.value, kn, t1))
+                D[n_p + i] = (r_next - r) / dt + _a(p.alpha_rho_fn, r)
+        return kn, xn
+
     def next(self) -> None:
         """One-step conditions, guard margins, k⁺ and x̂⁺ at the answer z."""
         out = self.out
         assert out is not None
         p, L = self.p, self.layout
-        x, k, t, dt = self._point()
+        _, _, t, dt = self._point()
         z = self.view("z")
-        m = L.n_u
-        u = z[:m]
-        np.multiply(z[m:], dt, out=self._dk)
-        p.space.retract(k, self._dk, self._rk)
-        kn = self._rk
-        xn = _rk4(p, x, u, dt)
+        n = L.n_main
+        kn, xn = self._one_step(z, self._D)
         t1 = t + dt
         out.D[:] = INF
         out.E[:] = 0.0
-        n_p = len(p.barrier)
-        for j, q in enumerate(p.barrier):
-            if L.rows[j].checked and out.lo[j] > -INF:
-                h = float(out.rec[j])
-                d = (float(_call(q.name, q.value, xn, kn, t1)) - h) / dt + _a(p.alpha_fn, h)
+        for j in range(n):
+            d = float(self._D[j])
+            if d < INF:
                 out.D[j] = d
-                out.E[j] = float(out.A[j] @ z) - (out.lo[j] - self.view("s")[j]) - d
+                out.E[j] = float(self._A0[j] @ z) - self._lo0[j] - d
         for i, c in enumerate(p.rho):
-            row = n_p + i
-            r_next = float(_call(c.name, c.value, kn, t1))
-            out.g[i] = r_next
-            if L.rows[row].checked:
-                r = float(out.rec[2 * n_p + i])
-                d = (r_next - r) / dt + _a(p.alpha_rho_fn, r)
-                out.D[row] = d
-                out.E[row] = float(out.A[row] @ z) - (out.lo[row] - self.view("s")[row]) - d
+            out.g[i] = float(_call(c.name, c.value, kn, t1))
         off = 0
         for i, (lc, R) in enumerate(zip(p.lmis, self._R, strict=True)):
             _call(lc.name, lc.value, kn, t1, R)
@@ -165,6 +182,26 @@ class CallableEvaluator(Evaluator):
                 off += lc.size * lc.size
         out.k_next[:] = kn
         out.x_next[:] = xn
+
+    def cut(self) -> None:
+        """∂D/∂z by central differences of D, step 1e-6·max(1, |z_c|); z is left as it was.
+
+        The callables give no derivative at x̂⁺ through the RK4 step.
+        """
+        out = self.out
+        assert out is not None
+        z = self.view("z")
+        keep = z.copy()
+        up, down = np.zeros_like(self._D), np.zeros_like(self._D)
+        for c in range(z.size):
+            step = 1e-6 * max(1.0, abs(float(keep[c])))
+            z[c] = keep[c] + step
+            self._one_step(z, up)
+            z[c] = keep[c] - step
+            self._one_step(z, down)
+            z[c] = keep[c]
+            col = (up - down) / (2.0 * step)
+            out.J[:, c] = np.where(np.isfinite(col), col, 0.0)
 
 
 def _rk4(p: Problem, x: FloatArray, u: FloatArray, dt: float) -> FloatArray:

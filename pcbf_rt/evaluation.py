@@ -7,8 +7,8 @@ vector,
 
     inp = (x, k, t, w, dt, u_ref, s, z)       (offsets in :class:`ModelLayout`)
 
-and fills caller-owned buffers (:class:`Outputs`) with two calls, both of which read only
-``inp`` and write only the bound buffers:
+and fills caller-owned buffers (:class:`Outputs`) with three calls, each of which reads only
+``inp`` and writes only the bound buffers:
 
 * :meth:`Evaluator.rows` — the smooth rows' coefficients and bounds (pieces, ρ, extra rows,
   with the margins s), the record's piece and ρ values and imposed flags, the LMIs' vec R,
@@ -16,7 +16,10 @@ and fills caller-owned buffers (:class:`Outputs`) with two calls, both of which 
   min(h_j, ρ_i, λ_min R_l of LMIs up to 2×2) and a checksum that is finite iff the model's
   numbers are;
 * :meth:`Evaluator.next` — at the answer z: the one-step condition D and truncation E per row,
-  the guard margins (ρ_i and λ_min R_l at k⁺), k⁺, vec R(k⁺) of LMIs larger than 2×2 and x̂⁺.
+  the guard margins (ρ_i and λ_min R_l at k⁺), k⁺, vec R(k⁺) of LMIs larger than 2×2 and x̂⁺;
+* :meth:`Evaluator.cut` — at the answer z: ∂D/∂z of the pieces' and ρ rows (the sample-exact
+  cuts, :mod:`pcbf_rt.sampled`; called only on a step whose answer misses a one-step
+  condition).
 
 The layout is flat and fixed at compile time, so a generated C function can fill the same
 buffers (the native engine).
@@ -185,6 +188,7 @@ class Outputs:
         k_next: k⁺, shape (n_k,).
         R_next: vec R_l(k⁺) of the LMIs larger than 2×2, shape (n_big,).
         x_next: x̂⁺, shape (n_x,).
+        J: ∂D/∂z of the pieces' and ρ rows at z (0 where unchecked), shape (n_main, n_z).
     """
 
     A: FloatArray
@@ -203,6 +207,7 @@ class Outputs:
     k_next: FloatArray
     R_next: FloatArray
     x_next: FloatArray
+    J: FloatArray
 
     def check(self, layout: ModelLayout) -> None:
         """Raise unless every buffer has the size the layout needs, C-contiguous float64.
@@ -215,7 +220,8 @@ class Outputs:
                 "lo2": n_e, "hi2": n_e,
                 "rec": 2 * n_p + n_r, "lmi": layout.n_lmi_data, "q": layout.n_z, "stats": 2,
                 "D": layout.n_s, "E": layout.n_s, "g": n_r + len(layout.lmi_names),
-                "k_next": layout.n_k, "R_next": layout.n_big, "x_next": layout.n_x}
+                "k_next": layout.n_k, "R_next": layout.n_big, "x_next": layout.n_x,
+                "J": n_m * layout.n_z}
         for name, size in need.items():
             arr = getattr(self, name)
             if arr.size != size or arr.dtype != np.float64 or not arr.flags.c_contiguous:
@@ -255,6 +261,10 @@ class Evaluator(ABC):
     @abstractmethod
     def next(self) -> None:
         """Fill the one-step outputs from :attr:`inp` (its z is the answer)."""
+
+    @abstractmethod
+    def cut(self) -> None:
+        """Fill ``J`` = ∂D/∂z at :attr:`inp`'s z (module doc)."""
 
     def name_bad(self) -> str | None:
         """After a non-finite checksum: the declaration whose numbers are not finite, if any.

@@ -39,7 +39,7 @@ class Fallback:
 
     def __init__(self, qp: CompiledQP, policy: InfeasiblePolicy, backend_name: str,
                  options: SolverOptions | None, barrier_rows: IntArray,
-                 input_rows: IntArray) -> None:
+                 input_rows: IntArray, rho_rows: IntArray | None = None) -> None:
         """Prepare the fallback for ``qp`` (the relaxation is compiled on first use).
 
         Args:
@@ -49,6 +49,8 @@ class Fallback:
             options: Solver options for that backend.
             barrier_rows: Indices of the barrier pieces' rows in ``qp``.
             input_rows: Indices of the input polytope's rows in ``qp``.
+            rho_rows: Indices of the parameter constraints' rows, whose slack the relaxation
+                weighs ``RHO_PRIORITY`` times more (:mod:`pcbf_rt.relax`).
         """
         make_backend(backend_name)  # fail at compile time on an unknown name
         self.qp = qp
@@ -58,7 +60,7 @@ class Fallback:
         # last line of defence runs with default budgets and the user's other settings
         base = options or SolverOptions()
         self.options = replace(base, max_iter=SolverOptions().max_iter, time_limit=0.0)
-        self._slack_qp = SlackQP(qp)
+        self._slack_qp = SlackQP(qp, heavy_rows=rho_rows)
         self._solver: Backend | None = None
         self._z = np.zeros(qp.n_z)
         self._barrier_rows = np.asarray(barrier_rows, dtype=np.int64)

@@ -193,7 +193,7 @@ class SafetyFilter(FilterParts):
         check_vector(x, self._n_x, "x", self._x, self._x_flat)
         check_vector(u_ref, self._n_u, "u_ref", self._uref, self._uref_flat)
         if self._n_w or w is not None:
-            check_measured(w, self.layout, self._w)
+            check_measured(w, self.layout, self._w, self._w_scratch)
         self._t[0] = tf
         self._eval_rows()
         margin, checksum = self._stats.tolist()
@@ -211,16 +211,19 @@ class SafetyFilter(FilterParts):
         if not solver.fresh:
             self._eval_next()
         scale, k_ok = self._guard.step()
-        if self._se is not None:
-            self._se.carry()
         if self._lmi is not None:
             self._lmi.report(self._reports, self._kdot)
         status = solver.status
         if status is StepStatus.OPTIMAL and not (safe and k_ok):
             status = StepStatus.UNSAFE  # never "optimal" outside the safe set
         error = solver.error if k_ok else self._guard_text(solver.error)
+        if self._se is not None and self._se.rounds and status is StepStatus.OPTIMAL:
+            missed_by = self._se.shortfall()
+            error = f"{error}; {missed_by}" if error and missed_by else error or missed_by
         missed = solver.missed or solver.solve_time > self.deadline
-        data = self._snap.copy()
+        data = self._snap.copy()  # the record holds this step's margins: carry after it
+        if self._se is not None:
+            self._se.carry(solver.status is StepStatus.OPTIMAL)
         record = StepRecord(tf, data, self._spec, status, solver.qp_status,
                             min(self._pieces.tolist()), solver.slack, solver.iterations,
                             solver.solves, solver.solve_time, scale, error, missed, safe,

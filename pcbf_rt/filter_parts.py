@@ -28,12 +28,15 @@ from pcbf_rt.evaluation import Evaluator, ModelLayout, Outputs, Program
 from pcbf_rt.fallback import Fallback
 from pcbf_rt.guard import GUARD_TOL, Guard
 from pcbf_rt.record import InfeasiblePolicy, RecordSpec
-from pcbf_rt.sampled import SampleExact
+from pcbf_rt.sampled import ROUNDS, CutRows, SampleExact
 from pcbf_rt.stepsolve import StepSolver, default_rounds
 
 if TYPE_CHECKING:
     from pcbf_rt.record import StepRecord
 
+CUTS_PER_ROUND = 2
+"""The cut pool holds ROUNDS × min(checked rows, CUTS_PER_ROUND) rows (the oldest is replaced
+when more rows need cuts)."""
 SAMPLE_TOL_ROWS = 10.0
 """The sample-exact tolerance ε on D is this many times the backend's row accuracy: a row the
 solver may miss by row_tol cannot be made exact by re-solving (docs/design.md §5)."""
@@ -105,6 +108,7 @@ class FilterParts:
     _x: FloatArray
     _uref: FloatArray
     _w: FloatArray
+    _w_scratch: FloatArray
     _t: FloatArray
     _x_flat: memoryview[float]
     _uref_flat: memoryview[float]
@@ -291,7 +295,7 @@ def _outputs(layout: ModelLayout, qp: CompiledQP | None, lmi: LmiRows | None = N
         stats=np.zeros(2), D=np.zeros(n_s), E=np.zeros(n_s),
         g=np.zeros(n_r + len(layout.lmi_names)),
         k_next=np.zeros(layout.n_k) if k_next is None else k_next,
-        R_next=np.zeros(layout.n_big), x_next=np.zeros(layout.n_x))
+        R_next=np.zeros(layout.n_big), x_next=np.zeros(layout.n_x), J=np.zeros((n_m, n_z)))
 
 
 def compile_parts(flt: Any, problem: Any, options: SolverOptions | None, fallback_backend: str,
@@ -319,7 +323,13 @@ def compile_parts(flt: Any, problem: Any, options: SolverOptions | None, fallbac
         lmi = LmiRows([LmiSpec(n, r, d) for n, r, d in
                        zip(L.lmi_names, L.lmi_sizes, L.lmi_depends, strict=True)],
                       n_refine=n_refine, tol=tol, predict=predict)
-    blocks: list[RowBlock] = [InputRows(L.inputs), smooth, *([lmi] if lmi else []), extra]
+    checked = [i for i, r in enumerate(L.rows) if r.checked] if sample_exact else []
+    cuts = None
+    if checked:
+        columns = np.any([L.rows[i].pattern for i in checked], axis=0)
+        cuts = CutRows(ROUNDS * min(len(checked), CUTS_PER_ROUND), columns)
+    blocks: list[RowBlock] = [InputRows(L.inputs), smooth, *([lmi] if lmi else []),
+                              *([cuts] if cuts else []), extra]
     qp = flt.qp = CompiledQP(layout, blocks, L.W, L.mu, L.V)
     flt._lmi = lmi
     flt.report_names = lmi.report_names if lmi is not None else ()
@@ -346,18 +356,20 @@ def compile_parts(flt: Any, problem: Any, options: SolverOptions | None, fallbac
                                          snap[L.offsets["t"]])
     flt._x_flat, flt._uref_flat = flat_view(flt._x), flat_view(flt._uref)
     flt._n_x, flt._n_u, flt._n_w = L.n_x, L.n_u, L.n_w
+    flt._w_scratch = np.empty(L.n_w)
     flt._big_lmis = [(len(L.rho_names) + i, r) for i, r in enumerate(L.lmi_sizes) if r > 2]
     row_tol = flt.backend.row_tol
-    checked = [i for i, r in enumerate(L.rows) if r.checked]
-    flt._se = (SampleExact(checked, snap[spec.margins], out.lo, out.D, out.E,
-                           SAMPLE_TOL_ROWS * row_tol) if sample_exact and checked else None)
+    flt._se = (SampleExact(checked, [r.owner for r in L.rows], snap[spec.margins], out.lo,
+                           out.D, out.E, out.J, z, ev.cut, cuts, SAMPLE_TOL_ROWS * row_tol)
+               if cuts is not None else None)
     flt._guard = Guard(out.g, out.R_next, flt._big_lmis, flt._kdot, flt._eval_next,
-                       GUARD_TOL + row_tol)
+                       GUARD_TOL + row_tol, flt.safe_tol)
     flt._guard.enabled = bool(guard)
     inputs = qp.row_of("inputs")
     barrier = [span.start + i for i in smooth.rows_of("piece")]
+    rho = [span.start + i for i in smooth.rows_of("rho")]
     flt.fallback = Fallback(qp, flt.policy, fallback_backend, options, np.array(barrier),
-                            np.arange(inputs.start, inputs.stop))
+                            np.arange(inputs.start, inputs.stop), np.array(rho, dtype=np.intp))
     rounds = default_rounds(lmi, flt._se) if max_rounds is None else int(max_rounds)
     flt._solver = StepSolver(flt.backend, flt.fallback, z, L.n_u, lmi, flt._se,
                              flt._eval_next, rounds, clock)

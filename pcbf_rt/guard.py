@@ -7,7 +7,8 @@ guard backtracks the k-step, s ∈ {½, ¼, …, 2⁻²⁹, 0}, and keeps the la
 pass. Holding k (s = 0) is not always safe: a constraint that moves with time or with a
 measured input (an orbiting obstacle) can leave a held k behind. When no candidate passes, the
 guard keeps the candidate with the largest smallest margin — a recovery step, never a silent
-hold — and says so (the step's status becomes ``unsafe``).
+hold — and says so when that margin is below −safe_tol, the filter's safe-set tolerance (the
+step's status becomes ``unsafe``).
 
 τ = GUARD_TOL + row_tol (``Backend.row_tol``): a margin within the solver's accuracy of 0 is 0
 to the QP, and halving a step for noise throws away the k̇ the barrier rows counted on.
@@ -33,11 +34,13 @@ class Guard:
 
     Attributes:
         tau: The tolerance τ: a margin passes if it is ≥ −τ.
+        safe_tol: A k⁺ whose smallest margin is ≥ −safe_tol is inside the safe set.
         enabled: Whether the guard backtracks (else k⁺ is taken as it is).
     """
 
     def __init__(self, g: FloatArray, R_next: FloatArray, big: Sequence[tuple[int, int]],
-                 kdot: FloatArray, evaluate_next: Callable[[], None], tau: float) -> None:
+                 kdot: FloatArray, evaluate_next: Callable[[], None], tau: float,
+                 safe_tol: float) -> None:
         """Bind to the buffers.
 
         Args:
@@ -47,11 +50,13 @@ class Guard:
             kdot: The answer's k̇ (scaled in place by a backtracking step).
             evaluate_next: Re-evaluates the one-step outputs at the current answer.
             tau: τ ≥ 0.
+            safe_tol: The filter's safe-set tolerance (≥ τ).
         """
         self._g, self._R, self._big = g, R_next, tuple(big)
         self._small = [i for i in range(g.size) if i not in {j for j, _ in big}]
         self._kdot, self._next = kdot, evaluate_next
         self.tau = tau
+        self.safe_tol = max(safe_tol, tau)
         self.enabled = True
 
     def margin(self) -> float:
@@ -74,11 +79,12 @@ class Guard:
         """Check k⁺ and backtrack if needed (after the one-step outputs are at the answer).
 
         Returns:
-            (s, ok): the fraction of the k-step kept, and whether every margin passes.
+            (s, ok): the fraction of the k-step kept, and whether k⁺ is inside the safe set
+            (every margin ≥ −safe_tol).
         """
         first = self.margin()
         if first >= -self.tau or not self.enabled:
-            return 1.0, first >= -self.tau
+            return 1.0, first >= -self.safe_tol
         return self._backtrack(first)
 
     def _backtrack(self, first: float) -> tuple[float, bool]:
@@ -97,4 +103,4 @@ class Guard:
             scale *= 0.5
         np.multiply(kd, best_scale, out=self._kdot)
         self._next()
-        return best_scale, False
+        return best_scale, best >= -self.safe_tol

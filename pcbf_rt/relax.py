@@ -13,6 +13,12 @@ So ε = 1 keeps the QP well scaled (a first version with ε = 1e-6, w = 1e6 made
 fail on it). Multipliers of the adaptive-cruise rows reach ≈ 4/dt near a stop (the h0/ρ1
 rows meet at an angle ≈ dt), so w = 1e5 covers dt ≥ 1e-4. It is compiled once, next to the
 main QP, and only solved (cold) on steps where the main QP fails.
+
+The parameter constraints' rows weigh ``RHO_PRIORITY`` times more: a ρ row alone can always be
+met by moving k, so when the barrier rows cannot all be met the relaxation lets h fall faster
+than α allows rather than let k leave D_ρ — a k outside D_ρ loses the guarantee even where
+h is large (a campaign's double integrator, closing too fast for α, kept k̇ = 0 on equal
+weights while an orbiting obstacle moved out of the keep-out disk).
 """
 
 from __future__ import annotations
@@ -20,9 +26,11 @@ from __future__ import annotations
 import numpy as np
 
 from pcbf_rt.compiler import CompiledQP, QpData
-from pcbf_rt.constraints.base import FloatArray
+from pcbf_rt.constraints.base import FloatArray, IntArray
 
 DEFAULT_WEIGHT = 1e5
+RHO_PRIORITY = 100.0
+"""Weight of a ρ row's slack relative to a barrier row's."""
 _EPS = 1.0
 
 
@@ -34,12 +42,14 @@ class SlackQP(QpData):
         n_slack: Number of slack variables.
     """
 
-    def __init__(self, qp: CompiledQP, weight: float = DEFAULT_WEIGHT) -> None:
+    def __init__(self, qp: CompiledQP, weight: float = DEFAULT_WEIGHT,
+                 heavy_rows: IntArray | None = None) -> None:
         """Build the relaxation of ``qp``.
 
         Args:
             qp: The main compiled QP.
             weight: Exact-penalty weight w (> largest expected multiplier).
+            heavy_rows: Rows of ``qp`` whose slack weighs RHO_PRIORITY·w (module doc).
         """
         self.main = qp
         self.weight = weight
@@ -58,6 +68,8 @@ class SlackQP(QpData):
         self.A[nr + np.arange(ns), nz + np.arange(ns)] = 1.0
         self.lo[nr:] = 0.0
         self.q[nz:] = weight
+        if heavy_rows is not None and len(heavy_rows):
+            self.q[nz:][np.isin(soft, heavy_rows)] = weight * RHO_PRIORITY
         self._soft = soft
 
     def sync(self) -> None:

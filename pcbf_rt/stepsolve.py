@@ -3,8 +3,9 @@
 :meth:`StepSolver.solve` solves the compiled QP as its buffers stand, then alternates
 refinement rounds until nothing changes or the round budget is spent: the LMI block adds cuts
 where λ_min(Ṙ(k̇*) + γ_R R) < −tol (docs/lmi.md), and, once the LMIs are satisfied, the
-one-step function checks the sample-exact conditions and tightens violated rows
-(:mod:`pcbf_rt.sampled`). Only the answer kept is verified against every row. A failed solve
+one-step function checks the sample-exact conditions and replaces violated rows by their cuts
+(:mod:`pcbf_rt.sampled`). A first solve that fails under carried sample-exact margins is
+repeated without them. Only the answer kept is verified against every row. A failed solve
 goes to the fallback policy (:mod:`pcbf_rt.fallback`), whose answer is copied into the
 solution buffer.
 """
@@ -82,10 +83,14 @@ class StepSolver:
         t0 = self._clock()
         fresh = False
         solves = 1
+        if se is not None:
+            se.begin(self._next)
         status = backend.solve(not self._refining)
         iterations = backend.iterations
-        if se is not None:
-            se.rounds = 0
+        if status is not QpStatus.SOLVED and se is not None and se.drop():
+            status = backend.solve(not self._refining)  # again without carried margins
+            iterations += backend.iterations
+            solves += 1
         if status is QpStatus.SOLVED and self._refining:
             for _ in range(self.max_rounds):
                 changed = lmi.refine(self._kdot) if lmi is not None else False
@@ -99,6 +104,10 @@ class StepSolver:
                 fresh = False
                 iterations += backend.iterations
                 solves += 1
+                if status is not QpStatus.SOLVED and se is not None and se.drop():
+                    status = backend.solve(verify=False)  # the cuts without carried margins
+                    iterations += backend.iterations
+                    solves += 1
                 if status is not QpStatus.SOLVED:
                     break
             if status is QpStatus.SOLVED:  # the answer kept, against every row

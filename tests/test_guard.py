@@ -3,6 +3,8 @@ report when it cannot, never freeze k into unsafety silently."""
 
 from __future__ import annotations
 
+import itertools
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -42,46 +44,62 @@ def test_guard_and_one_step_check_keep_a_curved_rho(sample_exact: bool, guard: b
     assert set(traj.status[:-1]) == ({"optimal"} if guard else {"optimal", "unsafe"})
 
 
-def _jumping() -> tuple[Model, PiecewiseConstant]:
-    """k must stay within 0.3 of a target c(t) that jumps from 0 to 1 at t = 0.5 s (then a
-    held k, and every k⁺ one step can reach, is outside D_ρ): ρ = 0.09 − (k − c)²."""
-    c = PiecewiseConstant((0.0, 0.5), (0.0, 1.0))
+def _jumping(home: bool = False) -> Model:
+    """k must stay within 0.3 of a target c(t) that jumps from 0 to 1 at t = 0.5 s and back at
+    t = 1 s: ρ = 0.09 − (k − c)². With ``home`` also within 0.3 of 0 (ρ_home = 0.09 − k²):
+    while c = 1 no k satisfies both."""
+    c = PiecewiseConstant((0.0, 0.5, 1.0), (0.0, 1.0, 0.0))
     m = Model("jump", mu=0.1, alpha=1.0, alpha_rho=2.0)
     x = m.state("x")
     u = m.input("u", lo=-1.0, hi=1.0)
     k = m.param("k", init=0.0)
     m.dynamics(u)
-    m.barrier("free", 10.0 + k[0] - 0.0 * x[0])
+    m.barrier("free", 10.0 - x[0] ** 2)
     m.rho("near_target", 0.09 - (k[0] - c.expr(m.t)) ** 2)
-    return m, c
+    if home:
+        m.rho("near_home", 0.09 - k[0] ** 2)
+    return m
 
 
-def test_when_no_k_step_can_keep_rho_the_step_says_so_and_k_recovers() -> None:
-    model, _ = _jumping()
+def _run(model: Model, steps: int) -> list:
     flt = SafetyFilter(model, dt=0.01)
     records = []
     x = np.zeros(1)
-    for i in range(200):
+    for i in range(steps):
         flt(x, [0.0], i * 0.01)
         records.append(flt.last)
         x = flt.predicted_state()
+    return records
+
+
+def test_a_jumping_target_is_followed_in_one_step_by_the_cuts() -> None:
+    """The linear ρ row cannot see the jump (∂ρ/∂k = 0 at k = c); the step whose k⁺ is checked
+    at t = 0.5 misses its exact one-step condition, and the cuts move k into the new window
+    within that step: every sample stays in D_ρ, every step optimal."""
+    records = _run(_jumping(), 150)
+    assert all(r.status is StepStatus.OPTIMAL for r in records)
+    assert records[49].rounds >= 1 and all(r.rounds == 0 for r in records[:49])
+    assert abs(records[49].k_next[0] - 1.0) <= 0.3
+    assert min(float(r.rho[0]) for r in records) >= -1e-9
+
+
+def test_when_no_k_step_can_keep_rho_the_step_says_so_and_k_recovers() -> None:
+    """While c = 1 no k keeps both ρ ≥ 0: the step at the jump is relaxed and says that no
+    k-step keeps the parameter constraints; every sample outside the safe set is reported,
+    none as optimal; after c returns, ρ climbs back toward 0 at least as fast as the class-K
+    rate allows: ρ⁺ ≥ (1 − α_ρ·dt)·ρ − ε·dt, with the sample-exact tolerance ε = 1e-7 on the
+    one-step condition (10 × DAQP's row accuracy) and dt = 0.01."""
+    records = _run(_jumping(home=True), 200)
     jump = next(i for i, r in enumerate(records) if r.status is not StepStatus.OPTIMAL)
     assert jump == 49  # the step whose k⁺ is checked at t = 0.5, after the jump
     rec = records[jump]
-    # the exact one-step condition cannot be met (ρ's gradient is 0 at k = c): the step was
-    # relaxed (and says so), and the guard says that no k-step keeps ρ
     assert rec.safe and rec.status is StepStatus.RELAXED
-    assert rec.qp_status.value == "infeasible"
     assert "guard: no k-step keeps the parameter constraints" in rec.error
-    # the samples after the jump are outside D_ρ and reported so, until the ρ row with its
-    # one-step margin has pulled k back (measured: two steps); none is reported optimal
-    after = [i for i, r in enumerate(records) if not r.safe]
-    assert after and all(records[i].status is StepStatus.UNSAFE for i in after)
-    assert max(after) <= jump + 5
-    assert all(r.safe for r in records[jump + 5:])
-    assert records[-1].status is StepStatus.OPTIMAL and records[-1].rho[0] >= 0.0
-    # no step ever reports optimal with a sample outside the safe set
-    assert not any(r.status is StepStatus.OPTIMAL and not r.safe for r in records)
+    outside = [r for r in records if not r.safe]
+    assert outside and all(r.status is not StepStatus.OPTIMAL for r in outside)
+    after = [min(float(v) for v in r.rho) for r in records[101:]]
+    assert all(b >= 0.98 * a - 1e-9 for a, b in itertools.pairwise(after))
+    assert after[-1] > after[0]
 
 
 def test_holding_k_is_kept_when_it_is_the_only_safe_step() -> None:

@@ -38,8 +38,8 @@ def _check(model: Model, expr: SX, what: str, allowed: tuple[str, ...]) -> None:
         group = next((g for g, syms in groups.items() if any(ca.is_equal(sym, s) for s in syms)),
                      None)
         if group is None:
-            raise ProblemError(f"{what} uses the symbol {sym.name()!r}, which is not one of "
-                               f"model {model.name!r}'s (declare it with Model.state, input, "
+            raise ProblemError(f"{what} uses the symbol {sym.name()!r}, which is not a symbol of "
+                               f"model {model.name!r} (declare it with Model.state, input, "
                                f"param or measured)")
         if group not in allowed:
             raise ProblemError(f"{what} depends on {_describe(group)} ({sym.name()}); allowed: "

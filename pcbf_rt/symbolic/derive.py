@@ -14,7 +14,10 @@ and two functions of it, built here once per model:
 * ``next``: at the answer z = (u, k̇), the one-step condition D = (φ⁺ − φ)/dt + α(φ) of every
   checked row and its truncation E = (row value at z) − D, with φ⁺ at x̂⁺ = RK4(x, u, dt),
   k⁺ = retract(k, dt·k̇), t + dt and the worst next w (docs/design.md §5); the guard margins
-  ρ_i(k⁺) and λ_min R(k⁺) (2×2 in closed form, larger R as vec R(k⁺)); k⁺ and x̂⁺.
+  ρ_i(k⁺) and λ_min R(k⁺) (2×2 in closed form, larger R as vec R(k⁺)); k⁺ and x̂⁺;
+* ``cut``: ∂D/∂z of the pieces' and ρ rows at z, the coefficients of the sample-exact cuts
+  (:mod:`pcbf_rt.sampled`). A checked row's sparsity pattern is its own joined with its cut's,
+  so a cut fits the QP's fixed pattern.
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ class Derived:
     n_in: int
     rows_fn: ca.Function
     next_fn: ca.Function
+    cut_fn: ca.Function
 
 
 class _Symbols:
@@ -175,8 +179,8 @@ def derive(model: Model, W: ca.DM) -> Derived:
             lo0 = (-ca.mtimes(hx, f) - ca.jacobian(e, sy.t) - rate_term(model, e, p.name)
                    - alpha(e) + p.sampled_margin * sy.dt)
             row = Row(u=ca.mtimes(hx, g), kdot=_tangent_jac(sy, e))
-            add(p.name, "piece", True, row, lo0, imp, e if p.sample_exact else None,
-                alpha, True)
+            check = p.sample_exact and not _exact(sy, e, f, g)
+            add(p.name, "piece", True, row, lo0, imp, e if check else None, alpha, True)
         else:
             for j, r in enumerate(p.rows):
                 add(p.name, "piece", True, r, SX(r.lo), imp,
@@ -186,8 +190,9 @@ def derive(model: Model, W: ca.DM) -> Derived:
         if c.rows is None:
             lo0 = (-ca.jacobian(e, sy.t) - rate_term(model, e, c.name) - alpha_rho(e)
                    + c.sampled_margin * sy.dt)
+            check = c.sample_exact and not _exact(sy, e, f, g)
             add(c.name, "rho", True, Row(kdot=_tangent_jac(sy, e)), lo0, SX(1),
-                e if c.sample_exact else None, alpha_rho, False)
+                e if check else None, alpha_rho, False)
         else:
             for j, r in enumerate(c.rows):
                 add(c.name, "rho", True, r, SX(r.lo), SX(1),
@@ -223,6 +228,8 @@ def derive(model: Model, W: ca.DM) -> Derived:
 
     n_z = n_u + n_kd
     n_main = len(specs) - len(model.extras)
+    cut = ca.jacobian(_dense(d_rows[:n_main]), sy.z) if n_main else SX(0, n_z)
+    specs = [_joined(spec, cut, i) if spec.checked else spec for i, spec in enumerate(specs)]
 
     def block(parts: list[SX]) -> SX:
         return ca.densify(ca.vertcat(*parts).T) if parts else SX(n_z, 0)
@@ -242,7 +249,36 @@ def derive(model: Model, W: ca.DM) -> Derived:
                 _dense(lmi_next), x_next]
     rows_fn = ca.Function(f"{model.name}_rows", [inp], [ca.densify(resolve(e)) for e in rows_out])
     next_fn = ca.Function(f"{model.name}_next", [inp], [ca.densify(resolve(e)) for e in next_out])
-    return Derived(tuple(specs), tuple(sizes), tuple(depends), inp.numel(), rows_fn, next_fn)
+    cut_fn = ca.Function(f"{model.name}_cut", [inp], [ca.densify(resolve(cut.T))])
+    return Derived(tuple(specs), tuple(sizes), tuple(depends), inp.numel(), rows_fn, next_fn,
+                   cut_fn)
+
+
+def _joined(spec: RowSpec, cut: SX, i: int) -> RowSpec:
+    """``spec`` with its pattern joined with row ``i`` of the cut Jacobian's."""
+    sp = cut.sparsity()
+    cols = {c for c in range(cut.size2()) if sp.has_nz(i, c)}
+    pattern = tuple(p or c in cols for c, p in enumerate(spec.pattern))
+    return RowSpec(spec.owner, spec.kind, spec.soft, spec.checked, pattern)
+
+
+def _exact(sy: _Symbols, phi: SX, f: SX, g: SX) -> bool:
+    """Whether φ's default row is its exact one-step condition (so it needs no check).
+
+    It is when ψ(x, ξ, t) = φ(x, retract(k, ξ), t) is affine in (x, ξ, t) jointly (for a
+    Euclidean k: φ affine in (x, k, t)), no measured input enters and f, g are constant where
+    φ depends on x: then φ(x̂⁺, k⁺, t + dt) − φ is dt times the row's rate exactly, since RK4 of
+    a constant field is the Euler step.
+    """
+    if sy.w.numel() and ca.depends_on(phi, sy.w):
+        return False
+    psi = ca.substitute(phi, sy.k, _retract(sy.m, sy.k, sy.xi))
+    xxt = ca.vertcat(sy.x, sy.xi, sy.t)
+    if ca.depends_on(ca.jacobian(psi, xxt), xxt):
+        return False
+    if sy.x.numel() and ca.depends_on(phi, sy.x):
+        return not (ca.depends_on(f, sy.x) or ca.depends_on(g, sy.x))
+    return True
 
 
 def _lam_min(R: SX) -> SX:

@@ -318,9 +318,11 @@ class Model:
             activity_margin: The piece is imposed while h_j ≤ min_i h_i + margin (∞: always).
             sampled_margin: Constant c_j ≥ 0 [1/s²] added as c_j·dt to the default row.
             rows: Custom rows replacing the default row of eq. 9 (docs/design.md §3).
-            sample_exact: Check the one-step condition after each solve and tighten the row
-                by the measured deficit (docs/design.md §5); default: on for the default row,
-                off for custom rows (which carry their own discretisation).
+            sample_exact: Check the one-step condition after each solve and cut the row where
+                it misses (docs/design.md §5); default: on for the default row, off for custom
+                rows (which carry their own discretisation). A default row that is exact by
+                construction (h affine in (x, k, t), constant f and g, a Euclidean k, no
+                measured input) is never checked: it needs nothing more.
         """
         self._check_margins(name, activity_margin, sampled_margin)
         custom = tuple(rows) if rows is not None else None

@@ -28,17 +28,19 @@ class SymbolicEvaluator(Evaluator):
         self.derived = derived
         self._rbuf, self._rows = derived.rows_fn.buffer()
         self._nbuf, self._next = derived.next_fn.buffer()
-        _register(self._rbuf.set_arg, 0, self.inp)
-        _register(self._nbuf.set_arg, 0, self.inp)
+        self._cbuf, self._cut = derived.cut_fn.buffer()
+        for buf in (self._rbuf, self._nbuf, self._cbuf):
+            _register(buf.set_arg, 0, self.inp)
 
     def bind(self, out: Outputs) -> None:
-        """Register every output buffer with the two functions (sizes checked first)."""
+        """Register every output buffer with the three functions (sizes checked first)."""
         super().bind(out)
         for i, arr in enumerate((out.A, out.lo, out.hi, out.A2, out.lo2, out.hi2, out.rec,
                                  out.lmi, out.q, out.stats)):
             _register(self._rbuf.set_res, i, arr)
         for i, arr in enumerate((out.D, out.E, out.g, out.k_next, out.R_next, out.x_next)):
             _register(self._nbuf.set_res, i, arr)
+        _register(self._cbuf.set_res, 0, out.J)
 
     def rows(self) -> None:
         """Evaluate the rows function into the bound buffers."""
@@ -48,8 +50,12 @@ class SymbolicEvaluator(Evaluator):
         """Evaluate the one-step function into the bound buffers."""
         self._next()
 
+    def cut(self) -> None:
+        """Evaluate the cut Jacobian into the bound buffer."""
+        self._cut()
+
     def calls(self) -> tuple[Callable[[], None], Callable[[], None]]:
-        """The two evaluations as zero-argument C-level callables (the hot path's)."""
+        """The row and one-step evaluations as zero-argument C-level callables (hot path)."""
         return self._rows, self._next
 
 
