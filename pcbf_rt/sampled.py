@@ -127,20 +127,17 @@ class SampleExact:
         self._sv = s
         self._used = self._written = 0
         self._cut_rows: set[int] = set()  # rows cut in a round of this step
-        self._predicted: list[tuple[int, int]] = []  # (slot, row) of this step's predicted cuts
         self._sticky: list[int] = []  # rows that start the next step with a predicted cut
 
-    def begin(self, evaluate_next: Callable[[], None]) -> bool:
+    def begin(self, evaluate_next: Callable[[], None]) -> None:
         """Start a step: no rounds yet, an empty pool, and the predicted cuts.
 
-        A row that needed a cut at the last step (which ended optimal), or whose predicted cut
-        was binding at its answer, starts this one with a *predicted cut*: its cut at the last
-        answer — still in the solution buffer — evaluated at this step's point. The last
-        answer is within O(dt) of this one, so the first solve starts next to the exact set
-        instead of wherever the plain row lets it run.
-
-        Returns:
-            Whether the one-step outputs were evaluated (at the last answer).
+        A row that needed a cut in a round of the last step (which ended optimal) starts this
+        one with a *predicted cut*: its cut at the last answer — still in the solution
+        buffer — evaluated at this step's point. The last answer is within O(dt) of this one,
+        so the first solve starts next to the exact set instead of wherever the plain row lets
+        it run (measured on a concave ρ between two nearly opposite rows: without it the first
+        answer ran to |k̇| ≈ 12 and six rounds did not bring it back).
         """
         self.rounds = 0
         if self._used:
@@ -149,20 +146,18 @@ class SampleExact:
             pool.lo[:self._used] = -INF
             self._used = self._written = 0
         self._cut_rows.clear()
-        self._predicted.clear()
         sticky = self._sticky
         if not sticky:
-            return False
+            return
         evaluate_next()
         self._cut()
         D = self._D.tolist()
         for i in sticky:
             if -INF < D[i] < INF:
-                self._predicted.append((self._write(i, D[i]), i))
-        return True
+                self._write(i, D[i])
 
-    def _write(self, i: int, d: float) -> int:
-        """Put row i's cut at the answer (D_i(z) = d) into the pool; its slot.
+    def _write(self, i: int, d: float) -> None:
+        """Put row i's cut at the answer (D_i(z) = d) into the pool.
 
         Row i itself is lifted for the rest of the step: its cuts stand for it, and the
         first-order row can contradict the exact condition it approximates (a target that
@@ -177,7 +172,6 @@ class SampleExact:
         pool.owners[slot] = self._owners[i]
         self._written += 1
         self._used = min(pool.n_rows, self._written)
-        return slot
 
     def tighten(self) -> bool:
         """Cut every checked row whose one-step condition misses by more than ε; whether any.
@@ -233,16 +227,7 @@ class SampleExact:
         carries none.
         """
         s, tol = self._s, self.tol
-        if kept:
-            pool, z = self.cuts, self._z
-            sticky = set(self._cut_rows)
-            for slot, i in self._predicted:  # still in its slot, and binding at the answer
-                if (pool.owners[slot] == self._owners[i]
-                        and float(pool.A[slot] @ z) - pool.lo[slot] <= tol):
-                    sticky.add(i)
-            self._sticky = sorted(sticky)
-        else:
-            self._sticky = []
+        self._sticky = sorted(self._cut_rows) if kept else []
         if not kept:
             for i in self.rows:
                 s[i] = 0.0
@@ -259,5 +244,4 @@ class SampleExact:
         self.cuts.reset()
         self._used = self._written = 0
         self._cut_rows.clear()
-        self._predicted.clear()
         self._sticky = []

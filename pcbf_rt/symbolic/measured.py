@@ -1,4 +1,4 @@
-"""Measured inputs w in the rows: their rates and their worst next values (docs/design.md §5).
+"""Measured inputs w in the rows: their rates and their worst next values (docs/design.md §7).
 
 A function of time enters a row through ∂/∂t and its next value through t + dt. A measured
 input has neither: the filter knows w now and what the model declares about how fast it can
