@@ -132,7 +132,7 @@ def _replay(name: str, sc: scenarios.BenchScenario) -> np.ndarray:
 def test_floor_solves_the_same_qp_as_the_library(name: str, variant: str) -> None:
     """floor:daqp and pcbf_rt:daqp (each also without the LMI's predicted cut, and without its
     refinement) give the same u at every step of a whole replay, 1e-9 (measured: 0 on the
-    adaptive cruise, ≤ 1.1e-13 on the LMI example, ≤ 3e-14 on the others: the same QPs,
+    adaptive cruise, ≤ 1.1e-13 on the LMI example, ≤ 5e-14 on the others: the same QPs,
     rounding of rows computed in a different order); the LMI variants are different algorithms
     (their u differ from the default's by more than 1e-9 somewhere)."""
     sc = scenarios.all_scenarios()[name]
@@ -143,8 +143,9 @@ def test_floor_solves_the_same_qp_as_the_library(name: str, variant: str) -> Non
 
 
 def test_sample_exact_rounds_are_exercised_and_mirrored() -> None:
-    """The unicycle replay tightens rows (re-solves) on some steps, so the floor's agreement
-    above covers the margins, their carry and the extra solves, not only the first solve."""
+    """The unicycle replay cuts rows (re-solves) on some steps, so the floor's agreement above
+    covers the cuts, the next step's predicted cuts, the margins' carry and the extra solves,
+    not only the first solve."""
     sc = scenarios.all_scenarios()["unicycle"]
     m = methods.make("pcbf_rt:daqp", sc)
     assert m.filter is not None
