@@ -57,3 +57,7 @@ class UnsafeError(InfeasibleError):
 
 class ConfigError(PcbfError):
     """A scenario configuration is invalid."""
+
+
+class NativeEngineWarning(UserWarning):
+    """A filter asked for the native engine (``engine="auto"``) runs on the Python engine."""

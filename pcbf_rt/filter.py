@@ -7,13 +7,15 @@
 One call: check the arguments; one evaluation writes every row, value and LMI matrix
 (:mod:`pcbf_rt.evaluation`); the LMI block lays its eigen-cuts out; the warm-started solve
 with its refinement and sample-exact rounds (:mod:`pcbf_rt.stepsolve`); the guard on k⁺
-(:mod:`pcbf_rt.guard`); the record.
+(:mod:`pcbf_rt.guard`); the record. On the native engine (:mod:`pcbf_rt.native`) everything
+between the argument checks and the record is one compiled call on the same buffers.
 """
 
 from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -21,15 +23,19 @@ from typing import Any
 import numpy as np
 
 from pcbf_rt.arguments import check_measured, check_time, check_vector
-from pcbf_rt.backends.base import Backend, SolverOptions, make_backend
+from pcbf_rt.backends.base import Backend, QpStatus, SolverOptions, make_backend
 from pcbf_rt.constraints.base import FloatArray
-from pcbf_rt.errors import InputError, ProblemError, UnsafeError
+from pcbf_rt.errors import InputError, NativeEngineWarning, ProblemError, UnsafeError
 from pcbf_rt.filter_parts import FilterParts, compile_parts
 from pcbf_rt.record import InfeasiblePolicy, StepRecord, StepStatus
+from pcbf_rt.sampled import shortfall_text
 
-__all__ = ["SafetyFilter"]
+__all__ = ["ENGINES", "SafetyFilter"]
 
 _INF = math.inf
+ENGINES = ("auto", "native", "python")
+"""``auto``: native where it can run, else Python (saying why); ``native``: native or a
+``ProblemError``; ``python``: the reference engine."""
 
 
 class SafetyFilter(FilterParts):
@@ -61,6 +67,7 @@ class SafetyFilter(FilterParts):
         fallback_backend: str = "daqp",
         deadline: float | None = None,
         clock: Callable[[], float] = time.perf_counter,
+        engine: str = "auto",
     ) -> None:
         """Compile ``problem`` and set the backend up once.
 
@@ -91,11 +98,18 @@ class SafetyFilter(FilterParts):
                 limit (DAQP, OSQP) also get it, unless ``solver_options`` sets one.
             clock: Time source of ``solve_time`` and the deadline, in [s]
                 (``time.perf_counter``; a test injects its own).
+            engine: ``auto`` (default: the native engine where a C compiler, DAQP's C
+                interface and a symbolic model allow it, else Python with a
+                ``NativeEngineWarning`` naming why), ``native`` or ``python``
+                (:data:`ENGINES`; ``flt.engine`` says which runs and why).
 
         Raises:
-            ProblemError: For an invalid problem, dt, policy, or γ·dt > 1.
+            ProblemError: For an invalid problem, dt, policy, engine, or γ·dt > 1, or
+                ``engine="native"`` where it cannot run.
             BackendError: For an unknown backend name.
         """
+        if engine not in ENGINES:
+            raise ProblemError(f"engine {engine!r} unknown; allowed: {', '.join(ENGINES)}")
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise ProblemError(f"dt must be finite and > 0 [s], got {dt!r}")
         try:
@@ -119,9 +133,37 @@ class SafetyFilter(FilterParts):
             self.backend, self.backend_name = make_backend(backend, solver_options), backend
         compile_parts(self, problem, solver_options, fallback_backend, max_refine_rounds,
                       guard, sample_exact, clock)
-        self.engine = "python: the reference engine"
+        self._native = None
+        self.engine = "python: the reference engine (engine='python')"
+        if engine != "python":
+            self._attach_native(engine, clock)
         self._k0 = self._check_k(self.layout.k0 if k0 is None else k0, "k0")
         self.reset(self._k0)
+
+    def _attach_native(self, engine: str, clock: Callable[[], float]) -> None:
+        from pcbf_rt.native.build import BuildError
+        from pcbf_rt.native.engine import attach, unsupported
+
+        why = unsupported(self)
+        if why is None:
+            try:
+                self._native = attach(self, clock)
+            except BuildError as exc:
+                why = str(exc)
+                if engine == "auto":
+                    warnings.warn(f"pcbf_rt runs this filter on the Python engine: {why}",
+                                  NativeEngineWarning, stacklevel=3)
+        if self._native is None:
+            if engine == "native":
+                raise ProblemError(f"engine 'native' cannot run this filter: {why}")
+            self.engine = f"python: {why}"
+            return
+        nat = self._native
+        how = "compiled" if nat.model.compiled else "loaded from the cache"
+        blas = "" if nat.numpy_blas else (
+            "; NumPy's BLAS not found: products by the step's own loops, which may round "
+            "differently from the Python engine")
+        self.engine = f"native: model {how} in {nat.seconds:.2f} s ({nat.model.path}){blas}"
 
     # ------------------------------------------------------------------ state
     @property
@@ -132,6 +174,8 @@ class SafetyFilter(FilterParts):
     @guard.setter
     def guard(self, on: bool) -> None:
         self._guard.enabled = bool(on)
+        if self._native is not None:
+            self._native.set_guard(bool(on))
 
     @property
     def guard_tol(self) -> float:
@@ -154,6 +198,8 @@ class SafetyFilter(FilterParts):
         """
         k = self._k0 if k0 is None else self._check_k(k0, "k0")
         self._reset_parts()
+        if self._native is not None:
+            self._native.reset()
         self._k[:] = k
         self._t_last = -_INF
         self.last: StepRecord | None = None
@@ -195,6 +241,8 @@ class SafetyFilter(FilterParts):
         if self._n_w or w is not None:
             check_measured(w, self.layout, self._w, self._w_scratch)
         self._t[0] = tf
+        if self._native is not None:
+            return self._native_step(tf)
         self._eval_rows()
         margin, checksum = self._stats.tolist()
         if checksum - checksum != 0.0:  # not finite: name the declaration, or go on
@@ -232,3 +280,58 @@ class SafetyFilter(FilterParts):
         self._t_last = tf
         self.last = record
         return data[self._u_slice]
+
+    def _native_step(self, tf: float) -> FloatArray:
+        """The step after the argument checks, on the native engine (module doc)."""
+        nat = self._native
+        assert nat is not None
+        code = nat.step(nat.handle)
+        status, slack, error = StepStatus.OPTIMAL, 0.0, ""
+        if code:
+            status, slack, error = self._native_rare(code, tf)
+        (qp_status, iterations, solves, solve_time, scale, k_ok, safe, _, rounds, missed, *_,
+         short_row, short_value, _, _) = nat.out.tolist()
+        safe, k_ok = safe > 0.0, k_ok > 0.0
+        if status is StepStatus.OPTIMAL and not (safe and k_ok):
+            status = StepStatus.UNSAFE
+        if not k_ok:
+            error = self._guard_text(error)
+        if short_row >= 0.0 and status is StepStatus.OPTIMAL:
+            text = shortfall_text(self.layout.rows[int(short_row)].owner, short_value,
+                                  int(rounds))
+            error = f"{error}; {text}" if error else text
+        data = self._snap.copy()
+        record = StepRecord(tf, data, self._spec, status, _QP_STATUSES[int(qp_status)],
+                            min(self._pieces.tolist()), slack, int(iterations), int(solves),
+                            solve_time, scale, error, missed > 0.0 or solve_time > self.deadline,
+                            safe, int(rounds))
+        self._k_bytes[:] = self._k_next_bytes
+        self._t_last = tf
+        self.last = record
+        return data[self._u_slice]
+
+    def _native_rare(self, code: int, tf: float) -> tuple[StepStatus, float, str]:
+        """A native step's rare paths: name a bad number, raise, or run the fallback."""
+        from pcbf_rt.native.engine import OUT_MARGIN, OUT_QP_STATUS, STEP_BAD_NUMBERS, STEP_FALLBACK
+
+        nat = self._native
+        assert nat is not None
+        if code == STEP_BAD_NUMBERS:
+            self._name_bad()  # raises, unless an overflowing sum of finite numbers
+            code = nat.cont()
+        if code == STEP_FALLBACK:
+            qp_status = _QP_STATUSES[int(nat.out[OUT_QP_STATUS])]
+            error = nat.error_text(self.qp)
+            z, slack, extra, status = self.fallback.solve(tf, qp_status, error)
+            np.copyto(self._solver.z, z)
+            nat.finish(extra)
+            return status, slack, error
+        if code != 0:  # STEP_UNSAFE_RAISE
+            raise UnsafeError(self._unsafe_text(tf, float(nat.out[OUT_MARGIN])))
+        return StepStatus.OPTIMAL, 0.0, ""
+
+
+_QP_STATUSES = (QpStatus.SOLVED, QpStatus.INFEASIBLE, QpStatus.MAX_ITER, QpStatus.TIME_LIMIT,
+                QpStatus.ERROR)
+"""QpStatus by the native step's code (pcbf_rt/native/csrc/pcbf.h)."""
+

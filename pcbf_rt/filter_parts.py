@@ -32,6 +32,7 @@ from pcbf_rt.sampled import ROUNDS, CutRows, SampleExact
 from pcbf_rt.stepsolve import StepSolver, default_rounds
 
 if TYPE_CHECKING:
+    from pcbf_rt.native.engine import NativeStep
     from pcbf_rt.record import StepRecord
 
 CUTS_PER_ROUND = 2
@@ -116,6 +117,7 @@ class FilterParts:
     _n_u: int
     _n_w: int
     _scratch_pair: tuple[Evaluator, Outputs]
+    _native: NativeStep | None
     safe_tol: float
     last: StepRecord | None
 
@@ -327,7 +329,8 @@ def compile_parts(flt: Any, problem: Any, options: SolverOptions | None, fallbac
     cuts = None
     if checked:
         columns = np.any([L.rows[i].pattern for i in checked], axis=0)
-        cuts = CutRows(ROUNDS * min(len(checked), CUTS_PER_ROUND), columns)
+        cuts = CutRows(ROUNDS * min(len(checked), CUTS_PER_ROUND), columns,
+                       tuple(r.owner for r in L.rows))
     blocks: list[RowBlock] = [InputRows(L.inputs), smooth, *([lmi] if lmi else []),
                               *([cuts] if cuts else []), extra]
     qp = flt.qp = CompiledQP(layout, blocks, L.W, L.mu, L.V)
@@ -359,7 +362,7 @@ def compile_parts(flt: Any, problem: Any, options: SolverOptions | None, fallbac
     flt._w_scratch = np.empty(L.n_w)
     flt._big_lmis = [(len(L.rho_names) + i, r) for i, r in enumerate(L.lmi_sizes) if r > 2]
     row_tol = flt.backend.row_tol
-    flt._se = (SampleExact(checked, [r.owner for r in L.rows], snap[spec.margins], out.lo,
+    flt._se = (SampleExact(checked, snap[spec.margins], out.lo,
                            out.D, out.E, out.J, z, ev.cut, cuts, SAMPLE_TOL_ROWS * row_tol)
                if cuts is not None else None)
     flt._guard = Guard(out.g, out.R_next, flt._big_lmis, flt._kdot, flt._eval_next,

@@ -56,17 +56,29 @@ ROUNDS = 6
 """Most cut rounds (re-solves) per step."""
 
 
+def shortfall_text(owner: str, d: float, rounds: int) -> str:
+    """The record's words for a kept answer whose row ``owner`` misses D ≥ −ε by −d."""
+    return f"{owner} misses its one-step condition by {-d:.3g} after {rounds} cut rounds"
+
+
 class CutRows(RowBlock):
-    """The pool of sample-exact cuts (module doc): rows unbounded until a round writes one."""
+    """The pool of sample-exact cuts (module doc): rows unbounded until a round writes one.
+
+    Attributes:
+        owner_rows: The smooth row whose cut each pool row holds (−1: none), int32 — shared
+            with the native engine, which writes it too.
+        row_names: The smooth rows' owners (for messages).
+    """
 
     name = "cuts"
     soft = True
 
-    def __init__(self, n_rows: int, columns: BoolArray) -> None:
+    def __init__(self, n_rows: int, columns: BoolArray, row_names: tuple[str, ...]) -> None:
         """A pool of ``n_rows`` cuts that may touch ``columns`` (shape (n_z,))."""
         self.n_rows = n_rows
         self.columns = np.asarray(columns, dtype=bool)
-        self.owners = ["sample-exact cut"] * n_rows
+        self.row_names = row_names
+        self.owner_rows = np.full(n_rows, -1, dtype=np.int32)
 
     def pattern(self, layout: Layout) -> BoolArray:
         """Every cut may touch the checked rows' columns."""
@@ -79,13 +91,15 @@ class CutRows(RowBlock):
 
     def owner(self, row: int) -> str:
         """The row whose cut sits in pool row ``row``."""
-        return self.owners[row]
+        i = int(self.owner_rows[row])
+        return f"sample-exact cut of {self.row_names[i]!r}" if i >= 0 else "sample-exact cut"
 
     def reset(self) -> None:
         """Empty the pool."""
         self.A[:] = 0.0
         self.lo[:] = -INF
         self.hi[:] = INF
+        self.owner_rows[:] = -1
 
 
 class SampleExact:
@@ -98,14 +112,13 @@ class SampleExact:
         cuts: The pool of cut rows.
     """
 
-    def __init__(self, rows: list[int], owners: list[str], s: FloatArray, lo: FloatArray,
+    def __init__(self, rows: list[int], s: FloatArray, lo: FloatArray,
                  D: FloatArray, E: FloatArray, J: FloatArray, z: FloatArray,
                  cut: Callable[[], None], cuts: CutRows, tol: float) -> None:
         """Bind to the buffers.
 
         Args:
             rows: Indices of the checked rows.
-            owners: Name of each smooth row's owner (the cut's owner in messages).
             s: The margins (the evaluator's input), shape (n_s,).
             lo: The pieces' and ρ rows' lower bounds in the QP, shape (n_main,).
             D: One-step conditions (evaluator output), shape (n_s,).
@@ -120,7 +133,6 @@ class SampleExact:
         self.tol = tol
         self.rounds = 0
         self.cuts = cuts
-        self._owners = [f"sample-exact cut of {o!r}" for o in owners]
         self._s, self._lo = flat_view(s), flat_view(lo)
         self._J, self._z, self._cut = J, z, cut
         self._D, self._E = D, E
@@ -169,7 +181,7 @@ class SampleExact:
         pool.A[slot] = J[i]
         pool.lo[slot] = (float(J[i] @ self._z) - d + self.tol + OVERSHOOT * max(-d, 0.0)
                          if d > -INF else INF)
-        pool.owners[slot] = self._owners[i]
+        pool.owner_rows[slot] = i
         self._written += 1
         self._used = min(pool.n_rows, self._written)
 
@@ -204,8 +216,7 @@ class SampleExact:
         worst = min((D[i], i) for i in self.rows)
         if worst[0] >= -self.tol:
             return ""
-        return (f"{self._owners[worst[1]][len('sample-exact cut of '):]} misses its one-step "
-                f"condition by {-worst[0]:.3g} after {self.rounds} cut rounds")
+        return shortfall_text(self.cuts.row_names[worst[1]], worst[0], self.rounds)
 
     def drop(self) -> bool:
         """Remove the carried margins from the QP's bounds; whether there were any."""

@@ -1,0 +1,404 @@
+/* One filter call in C: the evaluation, the LMI block, the warm solve with its refinement and
+ * cut rounds, verification, the guard and the margin carry (pcbf_rt/filter.py's __call__,
+ * pcbf_rt/stepsolve.py). Argument checks, the record and the rare paths (naming a bad number,
+ * raising, the fallback solve) stay in Python: the step returns STEP_BAD_NUMBERS,
+ * STEP_UNSAFE_RAISE or STEP_FALLBACK for them and Python calls pcbf_cont / pcbf_finish.
+ */
+#include <time.h>
+
+/* Where the Python side's buffers go (pcbf_rt/native/engine.py builds this array). */
+enum {
+    P_INP = 0, P_A, P_LO, P_HI, P_Q, P_H, P_REC, P_LMI, P_STATS, P_D, P_E, P_G, P_KNEXT,
+    P_RNEXT, P_XNEXT, P_J, P_REPORTS, P_OUT, P_POOL_OWNER, P_CLOCK, P_DAQP_UPDATE,
+    P_DAQP_SOLVE, P_DAQP_FIRST_VIOLATING, P_DAQP_SETUP, P_DAQP_ALLOC_SETTINGS,
+    P_DAQP_DEFAULT_SETTINGS, P_DAQP_FREE_WORKSPACE, P_DAQP_FREE_LDP, P_BLAS_DGEMM,
+    P_BLAS_DGEMV, P_BLAS_DDOT, P_FN_ROWS, P_FN_ROWS_WORK, P_FN_NEXT, P_FN_NEXT_WORK,
+    P_FN_CUT, P_FN_CUT_WORK, P_COUNT
+};
+enum {
+    PR_SAFE_TOL = 0, PR_SE_TOL, PR_GUARD_TAU, PR_GUARD_SAFE_TOL, PR_LMI_TOL, PR_VERIFY_TOL,
+    PR_PRIMAL_TOL, PR_TIME_LIMIT, PR_ITER_LIMIT, PR_MAX_ROUNDS, PR_POLICY_RAISE,
+    PR_GUARD_ENABLED, PR_COUNT
+};
+
+#ifndef PCBF_PREFIX
+#define PCBF_PREFIX pcbf_rt_
+#endif
+#define PCBF_CAT2(a, b) a##b
+#define PCBF_CAT(a, b) PCBF_CAT2(a, b)
+#define PCBF_API(name) PCBF_CAT(PCBF_PREFIX, name)
+
+typedef struct {
+    pcbf_cfg c;
+    int *cfg_mem;
+    pcbf_casadi_fn fn_rows, fn_next, fn_cut;
+    double *inp, *out, *stats, *reports, *rec;
+    const double **arg;
+    double **res_rows, **res_next, **res_cut;
+    pcbf_casadi_int *iw;
+    double *w;
+    double (*clock)(void);
+    pcbf_daqp B;
+    pcbf_guard G;
+    pcbf_lmi L;
+    pcbf_se S;
+    double safe_tol;
+    int policy_raise, max_rounds;
+    /* the step in progress */
+    double t0;
+    int fresh, solves, iterations, qp_status;
+    struct timespec c0;
+} pcbf_state;
+
+static double pcbf_now(pcbf_state *st) {
+    struct timespec ts;
+    if (st->clock) return st->clock();
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static void eval_rows(pcbf_state *st) { st->fn_rows(st->arg, st->res_rows, st->iw, st->w, 0); }
+static void eval_next(void *ctx) {
+    pcbf_state *st = (pcbf_state *)ctx;
+    st->fn_next(st->arg, st->res_next, st->iw, st->w, 0);
+}
+static void eval_cut(void *ctx) {
+    pcbf_state *st = (pcbf_state *)ctx;
+    st->fn_cut(st->arg, st->res_cut, st->iw, st->w, 0);
+}
+
+static int pcbf_refining(const pcbf_state *st) { return st->c.nlmi > 0 || st->c.nchecked > 0; }
+
+/* Backend.solve, and once more without carried margins if it failed under them. */
+static int solve_once(pcbf_state *st, int verify) {
+    int status = daqp_run(&st->B, verify);
+    st->iterations += st->B.iterations;
+    if (status != QP_SOLVED && st->c.nchecked > 0 && se_drop(&st->S)) {
+        status = daqp_run(&st->B, verify);
+        st->iterations += st->B.iterations;
+        st->solves++;
+    }
+    return status;
+}
+
+/* StepSolver.solve up to the fallback: the status of the main QP. */
+static int solve_loop(pcbf_state *st) {
+    int status, round, changed;
+    double *kdot = st->inp + st->c.off_z + st->c.nu;
+    st->t0 = pcbf_now(st);
+    st->fresh = 0;
+    st->solves = 1;
+    st->iterations = 0;
+    if (st->c.nchecked > 0) se_begin(&st->S, eval_next, eval_cut, st);
+    status = solve_once(st, !pcbf_refining(st));
+    if (status == QP_SOLVED && pcbf_refining(st)) {
+        for (round = 0; round < st->max_rounds; round++) {
+            changed = st->c.nlmi > 0 ? lmi_refine(&st->L, kdot) : 0;
+            if (!changed && st->c.nchecked > 0) {
+                eval_next(st);
+                st->fresh = 1;
+                changed = se_tighten(&st->S, eval_cut, st);
+            }
+            if (!changed) break;
+            st->fresh = 0;
+            st->solves++;
+            status = solve_once(st, 0);
+            if (status != QP_SOLVED) break;
+        }
+        if (status == QP_SOLVED) status = daqp_verify(&st->B);
+    }
+    return status;
+}
+
+/* After the solve: the one-step outputs at the kept answer, the guard, reports, the carry. */
+static void post_solve(pcbf_state *st, int kept) {
+    double *o = st->out, scale = 1.0;
+    int k_ok;
+    o[OUT_SOLVE_TIME] = pcbf_now(st) - st->t0;
+    if (!st->fresh) eval_next(st);
+    k_ok = guard_step(&st->G, eval_next, st, &scale);
+    if (st->c.nlmi > 0) lmi_report(&st->L, st->reports, st->inp + st->c.off_z + st->c.nu);
+    o[OUT_GUARD_SCALE] = scale;
+    o[OUT_K_OK] = k_ok;
+    o[OUT_SOLVES] = st->solves;
+    o[OUT_ITERATIONS] = st->iterations;
+    o[OUT_QP_STATUS] = st->qp_status;
+    o[OUT_MISSED] = st->qp_status == QP_MAX_ITER || st->qp_status == QP_TIME_LIMIT;
+    o[OUT_COLD_RETRIES] = st->B.cold_retries;
+    o[OUT_SHORT_ROW] = -1;
+    o[OUT_ROUNDS] = 0;
+    if (st->c.nchecked > 0) {
+        o[OUT_ROUNDS] = st->S.rounds;
+        if (kept && st->S.rounds) {
+            double v;
+            o[OUT_SHORT_ROW] = se_shortfall(&st->S, &v);
+            o[OUT_SHORT_VALUE] = v;
+        }
+        se_carry(&st->S, kept);
+    }
+}
+
+/* From the margin test on (after the rows; after naming a bad number). */
+static int step_solve(pcbf_state *st) {
+    double margin = st->stats[0], *o = st->out, h = PCBF_INF;
+    int b, j;
+    for (b = 0; b < st->c.nbig; b++) {
+        double lam = pcbf_lam_min(st->c.big_r[b], st->L.Rv + st->c.big_off[b], st->G.w,
+                                  st->G.V, st->G.work);
+        if (lam < margin) margin = lam;
+    }
+    for (j = 0; j < st->c.np; j++)
+        if (st->rec[j] < h || j == 0) h = st->rec[j];
+    o[OUT_H] = h;
+    o[OUT_MARGIN] = margin;
+    o[OUT_SAFE] = margin >= -st->safe_tol;
+    if (!(margin >= -st->safe_tol) && st->policy_raise) return STEP_UNSAFE_RAISE;
+    if (st->c.nlmi > 0) lmi_fill(&st->L);
+    st->qp_status = solve_loop(st);
+    o[OUT_ERR_KIND] = st->B.err_kind;
+    o[OUT_ERR_FLAG] = st->B.err_flag;
+    o[OUT_ERR_ROW] = st->B.err_row;
+    o[OUT_ERR_VALUE] = st->B.err_value;
+    if (st->qp_status != QP_SOLVED) return STEP_FALLBACK;
+    o[OUT_ERR_KIND] = ERR_NONE;
+    post_solve(st, 1);
+    return STEP_DONE;
+}
+
+static void pcbf_step_ns(pcbf_state *st) {
+    struct timespec c1;
+    clock_gettime(CLOCK_MONOTONIC, &c1);
+    st->out[OUT_STEP_NS] = (double)(c1.tv_sec - st->c0.tv_sec) * 1e9 +
+                           (double)(c1.tv_nsec - st->c0.tv_nsec);
+}
+
+/* ------------------------------------------------------------------------ entry points */
+
+/* One call: the rows, then the rest unless a number is not finite (STEP_BAD_NUMBERS). */
+PCBF_EXPORT int PCBF_API(step)(void *handle) {
+    pcbf_state *st = (pcbf_state *)handle;
+    int code;
+    clock_gettime(CLOCK_MONOTONIC, &st->c0);
+    if (st->c.nchecked > 0) memcpy(st->S.s, st->S.s_next, (size_t)st->c.ns * sizeof(double));
+    eval_rows(st);
+    if (st->stats[1] - st->stats[1] != 0.0) return STEP_BAD_NUMBERS;
+    code = step_solve(st);
+    pcbf_step_ns(st);
+    return code;
+}
+
+/* Continue a step after STEP_BAD_NUMBERS found nothing to name. */
+PCBF_EXPORT int PCBF_API(cont)(void *handle) {
+    pcbf_state *st = (pcbf_state *)handle;
+    int code = step_solve(st);
+    pcbf_step_ns(st);
+    return code;
+}
+
+/* Finish a step whose answer the Python fallback wrote into z (STEP_FALLBACK). */
+PCBF_EXPORT void PCBF_API(finish)(void *handle, int extra_iterations) {
+    pcbf_state *st = (pcbf_state *)handle;
+    st->iterations += extra_iterations;
+    st->solves++;
+    st->fresh = 0;
+    post_solve(st, 0);
+    pcbf_step_ns(st);
+}
+
+/* SafetyFilter.reset: no kept cuts, no margins, a new DAQP workspace. */
+PCBF_EXPORT int PCBF_API(reset)(void *handle) {
+    pcbf_state *st = (pcbf_state *)handle;
+    if (st->c.nlmi > 0) lmi_reset(&st->L);
+    if (st->c.nchecked > 0) se_reset(&st->S);
+    st->B.cold_retries = 0;
+    return daqp_open(&st->B);
+}
+
+PCBF_EXPORT void PCBF_API(set_guard)(void *handle, int on) {
+    ((pcbf_state *)handle)->G.enabled = on;
+}
+
+PCBF_EXPORT void PCBF_API(free)(void *handle) {
+    pcbf_state *st = (pcbf_state *)handle;
+    if (!st) return;
+    daqp_close(&st->B);
+    if (st->c.nlmi > 0) lmi_free(&st->L);
+    if (st->c.nchecked > 0) se_free(&st->S);
+    free(st->G.mem);
+    free(st->B.sense0);
+    free(st->B.lam);
+    free(st->cfg_mem);
+    free((void *)st->arg);
+    free(st->res_rows);
+    free(st->res_next);
+    free(st->res_cut);
+    free(st->iw);
+    free(st->w);
+    free(st);
+}
+
+/* Read the layout (header, then its arrays) into st->c; 0 on success. */
+static int read_cfg(pcbf_state *st, const int *cfg) {
+    pcbf_cfg *c = &st->c;
+    int n, *m;
+    c->nx = cfg[0]; c->nu = cfg[1]; c->nk = cfg[2]; c->nkd = cfg[3]; c->nw = cfg[4];
+    c->nz = cfg[5]; c->ns = cfg[6]; c->nmain = cfg[7]; c->nrows = cfg[8]; c->nin = cfg[9];
+    c->off_s = cfg[10]; c->off_z = cfg[11]; c->row_model = cfg[12]; c->row_lmi = cfg[13];
+    c->row_cuts = cfg[14]; c->row_extra = cfg[15]; c->ng = cfg[16]; c->nchecked = cfg[17];
+    c->npool = cfg[18]; c->nlmi = cfg[19]; c->lmi_c = cfg[20]; c->lmi_rows = cfg[21];
+    c->lmi_rmax = cfg[22]; c->lmi_nref_max = cfg[23]; c->nbig = cfg[24]; c->big_rmax = cfg[25];
+    c->np = cfg[26];
+    n = c->nchecked + 5 * c->nlmi + 3 * c->nbig;
+    st->cfg_mem = m = (int *)calloc((size_t)(n > 0 ? n : 1), sizeof(int));
+    if (!m) return -1;
+    memcpy(m, cfg + PCBF_CFG_HEADER, (size_t)n * sizeof(int));
+    c->checked = m; m += c->nchecked;
+    c->lmi_r = m; m += c->nlmi;
+    c->lmi_nref = m; m += c->nlmi;
+    c->lmi_row0 = m; m += c->nlmi;
+    c->lmi_off = m; m += c->nlmi;
+    c->lmi_pred = m; m += c->nlmi;
+    c->big_g = m; m += c->nbig;
+    c->big_r = m; m += c->nbig;
+    c->big_off = m;
+    return 0;
+}
+
+/* Set up on the Python side's buffers; NULL with *error set if anything fails (DAQP's
+ * layout does not validate, or memory). */
+PCBF_EXPORT void *PCBF_API(init)(const int *cfg, void **p, const double *pr, int *error) {
+    pcbf_state *st = (pcbf_state *)calloc(1, sizeof(pcbf_state));
+    pcbf_casadi_int sz_arg, sz_res, sz_iw, sz_w, n_arg = 1, n_res = 10, n_iw = 1, n_w = 1;
+    double *A = (double *)p[P_A], *lo = (double *)p[P_LO], *hi = (double *)p[P_HI];
+    const pcbf_cfg *c;
+    *error = 0;
+    if (!st || read_cfg(st, cfg) != 0) {
+        *error = -10;
+        free(st);
+        return NULL;
+    }
+    c = &st->c;
+    st->fn_rows = (pcbf_casadi_fn)p[P_FN_ROWS];
+    st->fn_next = (pcbf_casadi_fn)p[P_FN_NEXT];
+    st->fn_cut = (pcbf_casadi_fn)p[P_FN_CUT];
+#define PCBF_WORK_MAX(fn)                                                                     \
+    ((pcbf_casadi_work_fn)(fn))(&sz_arg, &sz_res, &sz_iw, &sz_w);                              \
+    if (sz_arg > n_arg) n_arg = sz_arg;                                                       \
+    if (sz_res > n_res) n_res = sz_res;                                                       \
+    if (sz_iw > n_iw) n_iw = sz_iw;                                                           \
+    if (sz_w > n_w) n_w = sz_w;
+    PCBF_WORK_MAX(p[P_FN_ROWS_WORK])
+    PCBF_WORK_MAX(p[P_FN_NEXT_WORK])
+    PCBF_WORK_MAX(p[P_FN_CUT_WORK])
+#undef PCBF_WORK_MAX
+    st->arg = (const double **)calloc((size_t)n_arg, sizeof(double *));
+    st->res_rows = (double **)calloc((size_t)n_res, sizeof(double *));
+    st->res_next = (double **)calloc((size_t)n_res, sizeof(double *));
+    st->res_cut = (double **)calloc((size_t)n_res, sizeof(double *));
+    st->iw = (pcbf_casadi_int *)calloc((size_t)n_iw, sizeof(pcbf_casadi_int));
+    st->w = (double *)calloc((size_t)n_w, sizeof(double));
+    st->B.sense0 = (int *)calloc((size_t)(c->nrows > 0 ? c->nrows : 1), sizeof(int));
+    st->B.lam = (double *)calloc((size_t)(c->nrows > 0 ? c->nrows : 1), sizeof(double));
+    if (!st->arg || !st->res_rows || !st->res_next || !st->res_cut || !st->iw || !st->w ||
+        !st->B.sense0 || !st->B.lam || guard_alloc(&st->G, c) != 0 ||
+        (c->nlmi > 0 && lmi_alloc(&st->L, c) != 0) ||
+        (c->nchecked > 0 && se_alloc(&st->S, c) != 0)) {
+        *error = -10;
+        PCBF_API(free)(st);
+        return NULL;
+    }
+    st->inp = (double *)p[P_INP];
+    st->out = (double *)p[P_OUT];
+    st->stats = (double *)p[P_STATS];
+    st->reports = (double *)p[P_REPORTS];
+    st->rec = (double *)p[P_REC];
+    st->arg[0] = st->inp;
+    st->res_rows[0] = A + c->row_model * c->nz;
+    st->res_rows[1] = lo + c->row_model;
+    st->res_rows[2] = hi + c->row_model;
+    st->res_rows[3] = A + c->row_extra * c->nz;
+    st->res_rows[4] = lo + c->row_extra;
+    st->res_rows[5] = hi + c->row_extra;
+    st->res_rows[6] = st->rec;
+    st->res_rows[7] = (double *)p[P_LMI];
+    st->res_rows[8] = (double *)p[P_Q];
+    st->res_rows[9] = st->stats;
+    st->res_next[0] = (double *)p[P_D];
+    st->res_next[1] = (double *)p[P_E];
+    st->res_next[2] = (double *)p[P_G];
+    st->res_next[3] = (double *)p[P_KNEXT];
+    st->res_next[4] = (double *)p[P_RNEXT];
+    st->res_next[5] = (double *)p[P_XNEXT];
+    st->res_cut[0] = (double *)p[P_J];
+    st->clock = (double (*)(void))p[P_CLOCK];
+    if (p[P_BLAS_DGEMM] && p[P_BLAS_DGEMV] && p[P_BLAS_DDOT]) { /* NumPy's BLAS */
+        pcbf_dgemm = (pcbf_dgemm_t)p[P_BLAS_DGEMM];
+        pcbf_dgemv = (pcbf_dgemv_t)p[P_BLAS_DGEMV];
+        pcbf_ddot = (pcbf_ddot_t)p[P_BLAS_DDOT];
+    }
+    st->safe_tol = pr[PR_SAFE_TOL];
+    st->policy_raise = (int)pr[PR_POLICY_RAISE];
+    st->max_rounds = (int)pr[PR_MAX_ROUNDS];
+    /* DAQP */
+    st->B.api.update_ldp = (int (*)(int, pcbf_daqp_workspace *, pcbf_daqp_problem *))p[P_DAQP_UPDATE];
+    st->B.api.solve = (void (*)(pcbf_daqp_result *, pcbf_daqp_workspace *))p[P_DAQP_SOLVE];
+    st->B.api.first_violating =
+        (int (*)(double *, double *, double *, double *, int, int, int, double))p[P_DAQP_FIRST_VIOLATING];
+    st->B.api.setup_main =
+        (int (*)(pcbf_daqp_problem *, pcbf_daqp_workspace *, double *, int))p[P_DAQP_SETUP];
+    st->B.api.allocate_settings = (void (*)(pcbf_daqp_workspace *))p[P_DAQP_ALLOC_SETTINGS];
+    st->B.api.default_settings = (void (*)(pcbf_daqp_settings *))p[P_DAQP_DEFAULT_SETTINGS];
+    st->B.api.free_workspace = (void (*)(pcbf_daqp_workspace *))p[P_DAQP_FREE_WORKSPACE];
+    st->B.api.free_ldp = (void (*)(pcbf_daqp_workspace *))p[P_DAQP_FREE_LDP];
+    st->B.nz = c->nz;
+    st->B.nrows = c->nrows;
+    st->B.H = (double *)p[P_H];
+    st->B.f = (double *)p[P_Q];
+    st->B.A = A;
+    st->B.hi = hi;
+    st->B.lo = lo;
+    st->B.z = st->inp + c->off_z;
+    st->B.iter_limit = (int)pr[PR_ITER_LIMIT];
+    st->B.primal_tol = pr[PR_PRIMAL_TOL];
+    st->B.time_limit = pr[PR_TIME_LIMIT];
+    st->B.verify_tol = pr[PR_VERIFY_TOL];
+    /* the guard */
+    st->G.g = (double *)p[P_G];
+    st->G.R_next = (double *)p[P_RNEXT];
+    st->G.kdot = st->inp + c->off_z + c->nu;
+    st->G.tau = pr[PR_GUARD_TAU];
+    st->G.safe_tol = pr[PR_GUARD_SAFE_TOL];
+    st->G.enabled = (int)pr[PR_GUARD_ENABLED];
+    if (c->nlmi > 0) {
+        double *data = (double *)p[P_LMI];
+        st->L.Rv = data;
+        st->L.DR = data + c->lmi_c;
+        st->L.rhs = data + c->lmi_c * (c->nkd + 1);
+        st->L.Ak = A + c->row_lmi * c->nz + c->nu;
+        st->L.lo = lo + c->row_lmi;
+        st->L.tol = pr[PR_LMI_TOL];
+        lmi_reset(&st->L);
+    }
+    if (c->nchecked > 0) {
+        st->S.s = st->inp + c->off_s;
+        st->S.lo = lo + c->row_model;
+        st->S.D = (double *)p[P_D];
+        st->S.E = (double *)p[P_E];
+        st->S.J = (double *)p[P_J];
+        st->S.z = st->inp + c->off_z;
+        st->S.pool_A = A + c->row_cuts * c->nz;
+        st->S.pool_lo = lo + c->row_cuts;
+        st->S.pool_owner = (int32_t *)p[P_POOL_OWNER];
+        st->S.tol = pr[PR_SE_TOL];
+        se_reset(&st->S);
+    }
+    *error = daqp_open(&st->B);
+    if (*error != 0) {
+        PCBF_API(free)(st);
+        return NULL;
+    }
+    return st;
+}
+
+/* The runtime's build (the cache entry's name, checked at load). */
+PCBF_EXPORT const char *PCBF_API(digest)(void) { return PCBF_DIGEST; }
