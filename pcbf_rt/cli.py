@@ -329,6 +329,13 @@ def cmd_bench(args: argparse.Namespace, out: IO[str], err: IO[str]) -> int:
     return run_from_args(args, out, err, [PROG, *sys.argv[1:]])
 
 
+def cmd_sweep(args: argparse.Namespace, out: IO[str], err: IO[str]) -> int:
+    """``pcbf-rt sweep``: a validation sweep on a Dask cluster (imported only when run)."""
+    from pcbf_rt.sweep.command import run_from_args as run_sweep
+
+    return run_sweep(args, out, err)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (subcommands replay, list, check)."""
     parser = _Parser(prog=PROG, description="Replay PCBF-QP safety-filter scenarios from TOML "
@@ -370,6 +377,13 @@ def build_parser() -> argparse.ArgumentParser:
                            "side by side (see docs/benchmarks.md)")
     bench_arguments(bench)
     bench.set_defaults(run=cmd_bench)
+
+    from pcbf_rt.sweep.command import add_arguments as sweep_arguments  # options only; light
+
+    sweep = sub.add_parser("sweep", help="validation sweep of a base config over a grid and "
+                           "random draws, on a Dask cluster (see docs/sweeps.md)")
+    sweep_arguments(sweep)
+    sweep.set_defaults(run=cmd_sweep)
     return parser
 
 

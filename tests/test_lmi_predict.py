@@ -210,10 +210,10 @@ def test_seed_71_campaign_run_4860_solves_every_step_with_the_prediction() -> No
     two steps near t = 2.47 s, which the slack relaxation then answered, before the rules
     above; now every step is optimal, the exact condition holds to tol at every kept answer,
     and DAQP never restarts cold."""
-    from pcbf_rt.campaign import reference_signal
+    from pcbf_rt.signals import SinusoidSum
 
-    ref = reference_signal("sinusoid", (-1.9907958030734147, 0.4576726188917346,
-                                        5.534008131313392, 2.926361629987484))
+    ref = SinusoidSum(-1.9907958030734147, (0.4576726188917346,), (5.534008131313392,),
+                      (2.926361629987484,))
     flt, recs = _lmi_replay(True, ref.value)
     tol = _lmi_block(flt).tol
     lam_cols = [flt.report_names.index(f"{c}.lambda_min_exact") for c in ("R1", "R2", "R3")]
