@@ -20,11 +20,13 @@ import sys
 import sysconfig
 import time
 import tomllib
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any, NoReturn
 
 import pcbf_rt
+from pcbf_rt.errors import NativeEngineWarning
 
 if TYPE_CHECKING:
     from pcbf_rt.config import Scenario
@@ -262,8 +264,10 @@ def summary_line(scenario: Scenario, summary: dict[str, Any]) -> str:
     """The one-line summary of a replay (printed by ``replay``)."""
     rho = {k: v for k, v in summary["min_rho"].items() if k in scenario.layout.rho_names}
     lam = {k: v for k, v in summary["min_rho"].items() if k in scenario.layout.lmi_names}
+    engine = summary.get("engine", "").split(":", 1)[0]
+    on = f"{scenario.backend} ({engine})" if engine else scenario.backend
     parts = [f"{scenario.name}: {summary['steps']} steps of {scenario.dt:g} s on "
-             f"{scenario.backend} in {summary.get('wall_s', 0.0):.2f} s; min h = "
+             f"{on} in {summary.get('wall_s', 0.0):.2f} s; min h = "
              f"{_fmt(summary['min_h'])}"]
     for label, values in (("min ρ", rho), ("min λ_min", lam)):
         if values:
@@ -407,9 +411,12 @@ def main(argv: Sequence[str] | None = None, out: IO[str] | None = None,
         run: Callable[[argparse.Namespace, IO[str], IO[str]], int] | None = getattr(
             args, "run", None)
         if run is None:
-            raise UsageError(f"choose a command: replay, list, check or bench (see {PROG} "
-                             f"--help)")
-        return run(args, out, err)
+            raise UsageError(f"choose a command: replay, check, list, bench or sweep "
+                             f"(see {PROG} --help)")
+        with warnings.catch_warnings():
+            # the engine and why land in summary.json; stderr keeps one line per error
+            warnings.simplefilter("ignore", NativeEngineWarning)
+            return run(args, out, err)
     except UsageError as exc:
         print(f"{PROG}: error: {exc}", file=err)
         return EXIT_USAGE

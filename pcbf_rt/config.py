@@ -95,7 +95,8 @@ class Scenario:
             safe_tol=f["safe_tol"],
             solver_options=SolverOptions(eps=s["eps"], max_iter=s["max_iter"],
                                          time_limit=s["time_limit"]),
-            max_refine_rounds=f["max_refine_rounds"], deadline=f["deadline"])
+            max_refine_rounds=f["max_refine_rounds"], deadline=f["deadline"],
+            engine=f["engine"])
 
     def reference(self) -> Callable[..., Any]:
         """u_ref as a function of t (or of t and x for a model's own feedback reference)."""

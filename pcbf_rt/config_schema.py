@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 from pcbf_rt.backends.base import SolverOptions
 from pcbf_rt.errors import BackendError
+from pcbf_rt.filter import ENGINES
 from pcbf_rt.record import InfeasiblePolicy
 from pcbf_rt.schema import (
     Boolean,
@@ -147,6 +148,9 @@ SOLVER = Table((
 
 FILTER = Table((
     Key("backend", _Backend(), "QP solver backend", "daqp"),
+    Key("engine", Text(choices=ENGINES, what="engine"), "auto: the native engine where it can "
+        "run (else Python, saying why in summary.json's engine); native; python (default: "
+        "$PCBF_RT_ENGINE if set, else auto)", None),
     Key("infeasible", Text(choices=tuple(p.value for p in InfeasiblePolicy), what="policy"),
         "what to do when the QP cannot be solved", InfeasiblePolicy.SLACK.value),
     Key("guard", Boolean(), "keep every ρ ≥ 0 (λ_min ≥ 0) at every sample by backtracking "

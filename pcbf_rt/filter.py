@@ -14,6 +14,7 @@ between the argument checks and the record is one compiled call on the same buff
 from __future__ import annotations
 
 import math
+import os
 import time
 import warnings
 from collections.abc import Callable
@@ -67,7 +68,7 @@ class SafetyFilter(FilterParts):
         fallback_backend: str = "daqp",
         deadline: float | None = None,
         clock: Callable[[], float] = time.perf_counter,
-        engine: str = "auto",
+        engine: str | None = None,
     ) -> None:
         """Compile ``problem`` and set the backend up once.
 
@@ -98,16 +99,21 @@ class SafetyFilter(FilterParts):
                 limit (DAQP, OSQP) also get it, unless ``solver_options`` sets one.
             clock: Time source of ``solve_time`` and the deadline, in [s]
                 (``time.perf_counter``; a test injects its own).
-            engine: ``auto`` (default: the native engine where a C compiler, DAQP's C
-                interface and a symbolic model allow it, else Python with a
-                ``NativeEngineWarning`` naming why), ``native`` or ``python``
-                (:data:`ENGINES`; ``flt.engine`` says which runs and why).
+            engine: ``auto`` (the native engine where a C compiler, DAQP's C interface and
+                a symbolic model allow it, else Python with a ``NativeEngineWarning``
+                naming why), ``native`` or ``python`` (:data:`ENGINES`; ``flt.engine`` says
+                which runs and why). None: ``$PCBF_RT_ENGINE`` if set, else ``auto``.
 
         Raises:
             ProblemError: For an invalid problem, dt, policy, engine, or γ·dt > 1, or
                 ``engine="native"`` where it cannot run.
             BackendError: For an unknown backend name.
         """
+        if engine is None:
+            engine = os.environ.get("PCBF_RT_ENGINE", "auto")
+            if engine not in ENGINES:
+                raise ProblemError(f"$PCBF_RT_ENGINE = {engine!r} unknown; allowed: "
+                                   f"{', '.join(ENGINES)}")
         if engine not in ENGINES:
             raise ProblemError(f"engine {engine!r} unknown; allowed: {', '.join(ENGINES)}")
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
@@ -289,26 +295,30 @@ class SafetyFilter(FilterParts):
         status, slack, error = StepStatus.OPTIMAL, 0.0, ""
         if code:
             status, slack, error = self._native_rare(code, tf)
-        (qp_status, iterations, solves, solve_time, scale, k_ok, safe, _, rounds, missed, *_,
-         short_row, short_value, _, _) = nat.out.tolist()
-        safe, k_ok = safe > 0.0, k_ok > 0.0
-        if status is StepStatus.OPTIMAL and not (safe and k_ok):
-            status = StepStatus.UNSAFE
-        if not k_ok:
-            error = self._guard_text(error)
-        if short_row >= 0.0 and status is StepStatus.OPTIMAL:
-            text = shortfall_text(self.layout.rows[int(short_row)].owner, short_value,
-                                  int(rounds))
-            error = f"{error}; {text}" if error else text
+        o = nat.out.tolist()  # the layout of pcbf_rt/native/csrc/pcbf.h's OUT_*
+        safe, k_ok, solve_time = o[6] > 0.0, o[5] > 0.0, o[3]
+        if not (safe and k_ok) or o[14] >= 0.0:  # unsafe, or a row missed its condition
+            status, error = self._native_flags(status, error, safe, k_ok, o)
         data = self._snap.copy()
-        record = StepRecord(tf, data, self._spec, status, _QP_STATUSES[int(qp_status)],
-                            min(self._pieces.tolist()), slack, int(iterations), int(solves),
-                            solve_time, scale, error, missed > 0.0 or solve_time > self.deadline,
-                            safe, int(rounds))
+        record = StepRecord(tf, data, self._spec, status, _QP_STATUSES[int(o[0])], o[18], slack,
+                            int(o[1]), int(o[2]), solve_time, o[4], error,
+                            o[9] > 0.0 or solve_time > self.deadline, safe, int(o[8]))
         self._k_bytes[:] = self._k_next_bytes
         self._t_last = tf
         self.last = record
         return data[self._u_slice]
+
+    def _native_flags(self, status: StepStatus, error: str, safe: bool, k_ok: bool,
+                      o: list[float]) -> tuple[StepStatus, str]:
+        """Status and error text of a native step outside the safe set or short of exact."""
+        if status is StepStatus.OPTIMAL and not (safe and k_ok):
+            status = StepStatus.UNSAFE
+        if not k_ok:
+            error = self._guard_text(error)
+        if o[14] >= 0.0 and status is StepStatus.OPTIMAL:
+            text = shortfall_text(self.layout.rows[int(o[14])].owner, o[15], int(o[8]))
+            error = f"{error}; {text}" if error else text
+        return status, error
 
     def _native_rare(self, code: int, tf: float) -> tuple[StepStatus, float, str]:
         """A native step's rare paths: name a bad number, raise, or run the fallback."""

@@ -132,11 +132,13 @@ class SummaryBuilder:
         self.unsafe_samples = self.unsafe_steps = 0
         self.max_slack = 0.0
         self.backtracks = self.misses = self.rounds = 0
+        self.engine = ""
         self._solve: list[np.ndarray] = []
         self.final: dict[str, Any] = {}
 
     def add(self, traj: Trajectory) -> None:
         """Fold one chunk (or a whole trajectory) in."""
+        self.engine = self.engine or traj.engine
         n = traj.steps
         self.steps += n
         self.min_h = min(self.min_h, _min(traj.h))
@@ -181,7 +183,7 @@ class SummaryBuilder:
 
         out: dict[str, Any] = {
             "scenario": sc.name, "description": sc.description, "config": sc.source,
-            "model": sc.model.name, "backend": sc.backend, "dt": sc.dt,
+            "model": sc.model.name, "backend": sc.backend, "engine": self.engine, "dt": sc.dt,
             "horizon": self.final.get("t", sc.horizon), "steps": self.steps,
             "min_h": _finite(self.min_h),
             "min_pieces": {k: _finite(v) for k, v in self.min_pieces.items()},

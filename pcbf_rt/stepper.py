@@ -58,6 +58,7 @@ class Trajectory:
         report_names: Names of the report columns.
         first: Index of this chunk's first sample in the whole run (0 unless chunked).
         last_chunk: Whether the chunk ends with the run's final sample.
+        engine: Which engine ran the filter and why (``SafetyFilter.engine``).
     """
 
     t: FloatArray
@@ -89,6 +90,7 @@ class Trajectory:
     report_names: tuple[str, ...]
     first: int = 0
     last_chunk: bool = True
+    engine: str = ""
     _n: int = field(default=0, repr=False)
 
     @property
@@ -116,7 +118,7 @@ class Trajectory:
             signals={n: full() for n in signal_names}, state_names=L.state_names,
             param_names=L.param_names, input_names=L.input_names,
             measured_names=L.measured_names, piece_names=L.piece_names,
-            rho_names=L.rho_names, report_names=flt.report_names)
+            rho_names=L.rho_names, report_names=flt.report_names, engine=flt.engine)
 
     def trimmed(self, n: int) -> Trajectory:
         """The first ``n`` samples (views)."""
@@ -135,7 +137,8 @@ class Trajectory:
             state_names=self.state_names, param_names=self.param_names,
             input_names=self.input_names, measured_names=self.measured_names,
             piece_names=self.piece_names, rho_names=self.rho_names,
-            report_names=self.report_names, first=self.first, last_chunk=self.last_chunk)
+            report_names=self.report_names, first=self.first, last_chunk=self.last_chunk,
+            engine=self.engine)
 
 
 def rk4_step(plant: Plant, t: float, x: FloatArray, u: FloatArray, dt: float) -> FloatArray:
@@ -303,4 +306,5 @@ def concat(parts: list[Trajectory]) -> Trajectory:
         state_names=first.state_names, param_names=first.param_names,
         input_names=first.input_names, measured_names=first.measured_names,
         piece_names=first.piece_names, rho_names=first.rho_names,
-        report_names=first.report_names, first=first.first, last_chunk=parts[-1].last_chunk)
+        report_names=first.report_names, first=first.first, last_chunk=parts[-1].last_chunk,
+        engine=first.engine)

@@ -337,7 +337,7 @@ def test_kept_refinement_cuts_are_reevaluated_each_step_never_parked() -> None:
     the round budget was not exhausted."""
     model = lmi.make_model()
     fn = derivative_functions(model)
-    flt = SafetyFilter(model, dt=0.005)
+    flt = SafetyFilter(model, dt=0.005, engine="python")  # reads the Python LMI block's state
     block = next(b for b in flt.blocks if isinstance(b, LmiRows))
     names = flt.report_names
     ref = lmi.reference().value
