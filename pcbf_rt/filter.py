@@ -24,12 +24,12 @@ from typing import Any
 import numpy as np
 
 from pcbf_rt.arguments import check_measured, check_time, check_vector
-from pcbf_rt.backends.base import Backend, QpStatus, SolverOptions, make_backend
+from pcbf_rt.backends.base import Backend, SolverOptions, make_backend
 from pcbf_rt.constraints.base import FloatArray
 from pcbf_rt.errors import InputError, NativeEngineWarning, ProblemError, UnsafeError
-from pcbf_rt.filter_parts import FilterParts, compile_parts
+from pcbf_rt.filter_native import NativeSteps
+from pcbf_rt.filter_parts import compile_parts
 from pcbf_rt.record import InfeasiblePolicy, StepRecord, StepStatus
-from pcbf_rt.sampled import shortfall_text
 
 __all__ = ["ENGINES", "SafetyFilter"]
 
@@ -39,7 +39,7 @@ ENGINES = ("auto", "native", "python")
 ``ProblemError``; ``python``: the reference engine."""
 
 
-class SafetyFilter(FilterParts):
+class SafetyFilter(NativeSteps):
     """PCBF-QP safety filter with a compiled, warm-started QP.
 
     Attributes:
@@ -154,6 +154,7 @@ class SafetyFilter(FilterParts):
         if why is None:
             try:
                 self._native = attach(self, clock)
+                self._bind_native()
             except BuildError as exc:
                 why = str(exc)
                 if engine == "auto":
@@ -165,11 +166,10 @@ class SafetyFilter(FilterParts):
             self.engine = f"python: {why}"
             return
         nat = self._native
-        how = "compiled" if nat.model.compiled else "loaded from the cache"
         blas = "" if nat.numpy_blas else (
             "; NumPy's BLAS not found: products by the step's own loops, which may round "
             "differently from the Python engine")
-        self.engine = f"native: model {how} in {nat.seconds:.2f} s ({nat.model.path}){blas}"
+        self.engine = f"native: one compiled call per step (model {nat.model.path}){blas}"
 
     # ------------------------------------------------------------------ state
     @property
@@ -208,7 +208,14 @@ class SafetyFilter(FilterParts):
             self._native.reset()
         self._k[:] = k
         self._t_last = -_INF
-        self.last: StepRecord | None = None
+        self._last, self._last_raw = None, None
+
+    @property
+    def last(self) -> StepRecord | None:
+        """Record of the last successful call (None before the first or after a reset)."""
+        if self._last is None and self._last_raw is not None:
+            self._last = self._native_record(*self._last_raw)
+        return self._last
 
     def _check_k(self, k: Any, argument: str) -> FloatArray:
         n = self.layout.n_k
@@ -242,13 +249,13 @@ class SafetyFilter(FilterParts):
             tf = t
         else:
             tf = check_time(t, self._t_last)
+        if self._native is not None:
+            return self._native_call(x, u_ref, tf, w)
         check_vector(x, self._n_x, "x", self._x, self._x_flat)
         check_vector(u_ref, self._n_u, "u_ref", self._uref, self._uref_flat)
         if self._n_w or w is not None:
             check_measured(w, self.layout, self._w, self._w_scratch)
         self._t[0] = tf
-        if self._native is not None:
-            return self._native_step(tf)
         self._eval_rows()
         margin, checksum = self._stats.tolist()
         if checksum - checksum != 0.0:  # not finite: name the declaration, or go on
@@ -284,64 +291,6 @@ class SafetyFilter(FilterParts):
                             self._se.rounds if self._se is not None else 0)
         self._k_bytes[:] = self._k_next_bytes
         self._t_last = tf
-        self.last = record
+        self._last, self._last_raw = record, None
         return data[self._u_slice]
-
-    def _native_step(self, tf: float) -> FloatArray:
-        """The step after the argument checks, on the native engine (module doc)."""
-        nat = self._native
-        assert nat is not None
-        code = nat.step(nat.handle)
-        status, slack, error = StepStatus.OPTIMAL, 0.0, ""
-        if code:
-            status, slack, error = self._native_rare(code, tf)
-        o = nat.out.tolist()  # the layout of pcbf_rt/native/csrc/pcbf.h's OUT_*
-        safe, k_ok, solve_time = o[6] > 0.0, o[5] > 0.0, o[3]
-        if not (safe and k_ok) or o[14] >= 0.0:  # unsafe, or a row missed its condition
-            status, error = self._native_flags(status, error, safe, k_ok, o)
-        data = self._snap.copy()
-        record = StepRecord(tf, data, self._spec, status, _QP_STATUSES[int(o[0])], o[18], slack,
-                            int(o[1]), int(o[2]), solve_time, o[4], error,
-                            o[9] > 0.0 or solve_time > self.deadline, safe, int(o[8]))
-        self._k_bytes[:] = self._k_next_bytes
-        self._t_last = tf
-        self.last = record
-        return data[self._u_slice]
-
-    def _native_flags(self, status: StepStatus, error: str, safe: bool, k_ok: bool,
-                      o: list[float]) -> tuple[StepStatus, str]:
-        """Status and error text of a native step outside the safe set or short of exact."""
-        if status is StepStatus.OPTIMAL and not (safe and k_ok):
-            status = StepStatus.UNSAFE
-        if not k_ok:
-            error = self._guard_text(error)
-        if o[14] >= 0.0 and status is StepStatus.OPTIMAL:
-            text = shortfall_text(self.layout.rows[int(o[14])].owner, o[15], int(o[8]))
-            error = f"{error}; {text}" if error else text
-        return status, error
-
-    def _native_rare(self, code: int, tf: float) -> tuple[StepStatus, float, str]:
-        """A native step's rare paths: name a bad number, raise, or run the fallback."""
-        from pcbf_rt.native.engine import OUT_MARGIN, OUT_QP_STATUS, STEP_BAD_NUMBERS, STEP_FALLBACK
-
-        nat = self._native
-        assert nat is not None
-        if code == STEP_BAD_NUMBERS:
-            self._name_bad()  # raises, unless an overflowing sum of finite numbers
-            code = nat.cont()
-        if code == STEP_FALLBACK:
-            qp_status = _QP_STATUSES[int(nat.out[OUT_QP_STATUS])]
-            error = nat.error_text(self.qp)
-            z, slack, extra, status = self.fallback.solve(tf, qp_status, error)
-            np.copyto(self._solver.z, z)
-            nat.finish(extra)
-            return status, slack, error
-        if code != 0:  # STEP_UNSAFE_RAISE
-            raise UnsafeError(self._unsafe_text(tf, float(nat.out[OUT_MARGIN])))
-        return StepStatus.OPTIMAL, 0.0, ""
-
-
-_QP_STATUSES = (QpStatus.SOLVED, QpStatus.INFEASIBLE, QpStatus.MAX_ITER, QpStatus.TIME_LIMIT,
-                QpStatus.ERROR)
-"""QpStatus by the native step's code (pcbf_rt/native/csrc/pcbf.h)."""
 

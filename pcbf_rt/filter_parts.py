@@ -27,6 +27,7 @@ from pcbf_rt.errors import ModelError, ProblemError
 from pcbf_rt.evaluation import Evaluator, ModelLayout, Outputs, Program
 from pcbf_rt.fallback import Fallback
 from pcbf_rt.guard import GUARD_TOL, Guard
+from pcbf_rt.native.results import SIZE as RESULTS_SIZE
 from pcbf_rt.record import InfeasiblePolicy, RecordSpec
 from pcbf_rt.sampled import ROUNDS, CutRows, SampleExact
 from pcbf_rt.stepsolve import StepSolver, default_rounds
@@ -69,9 +70,10 @@ def _snapshot(layout: ModelLayout, n_reports: int) -> RecordSpec:
     rho = slice(imposed.stop, imposed.stop + n_r)
     k_next = slice(rho.stop, rho.stop + layout.n_k)
     reports = slice(k_next.stop, k_next.stop + n_reports)
+    results = slice(reports.stop, reports.stop + RESULTS_SIZE)
     return RecordSpec(o["x"], o["k"], o["w"], o["u_ref"], o["s"],
                       slice(z.start, z.start + layout.n_u), slice(z.start + layout.n_u, z.stop),
-                      pieces, imposed, rho, k_next, reports, reports.stop)
+                      pieces, imposed, rho, k_next, reports, results, results.stop)
 
 
 class FilterParts:
@@ -119,7 +121,9 @@ class FilterParts:
     _scratch_pair: tuple[Evaluator, Outputs]
     _native: NativeStep | None
     safe_tol: float
-    last: StepRecord | None
+    deadline: float
+    _last: StepRecord | None
+    _last_raw: tuple[float, FloatArray, Any, float, str] | None
 
     @property
     def blocks(self) -> tuple[RowBlock, ...]:

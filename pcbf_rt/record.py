@@ -56,6 +56,8 @@ class RecordSpec(NamedTuple):
         rho: ρ_i values, length n_rho.
         k_next: Parameter after the step, length n_k.
         reports: Row blocks' reports, length n_reports.
+        results: The native step's results (:mod:`pcbf_rt.native.results`), zeros on the
+            Python engine.
         size: Length of the whole buffer.
     """
 
@@ -71,6 +73,7 @@ class RecordSpec(NamedTuple):
     rho: slice
     k_next: slice
     reports: slice
+    results: slice
     size: int
 
 

@@ -328,7 +328,7 @@ def test_a_backend_that_replaces_its_buffer_still_delivers_every_answer() -> Non
     """The filter hands the backend its record buffer for the answer; a backend that assigns
     a new array instead is copied back (Backend.solve): on the LMI replay (refinement on most
     steps) the records equal plain DAQP's bit for bit, before and after ``reset()``."""
-    plain = SafetyFilter(lmi.make_model(), "daqp", dt=0.005)
+    plain = SafetyFilter(lmi.make_model(), "daqp", dt=0.005, engine="python")
     fresh = SafetyFilter(lmi.make_model(), _FreshBufferDaqp(), dt=0.005)
     ref = lmi.reference().value
     for _ in range(2):

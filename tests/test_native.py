@@ -32,11 +32,13 @@ UNICYCLE = runpy.run_path(str(ROOT / "examples" / "unicycle.py"))
 
 
 def _same(a, b) -> None:
-    """Two records equal in every field (NaN equal to NaN in the snapshot)."""
+    """Two records equal in every field and in the whole snapshot (NaN equal to NaN) but the
+    native step's own results at its tail (zeros on the Python engine)."""
     for name in ("t", "status", "qp_status", "h", "slack", "iterations", "solves",
                  "guard_scale", "error", "deadline_missed", "safe", "rounds"):
         assert getattr(a, name) == getattr(b, name), (name, getattr(a, name), getattr(b, name))
-    np.testing.assert_array_equal(a.data, b.data)
+    end = a.spec.results.start
+    np.testing.assert_array_equal(a.data[:end], b.data[:end])
 
 
 def _lockstep(problem, x0, steps: int, dt: float, u_ref, **kw) -> tuple[list, list]:
@@ -196,6 +198,7 @@ with warnings.catch_warnings(record=True) as w:
     warnings.simplefilter("always")
     flt = SafetyFilter(m, dt=0.01)
 print(flt.engine)
+print("COMPILED", flt._native.model.compiled if flt._native is not None else None)
 for x in w:
     print("WARNING", x.category.__name__, str(x.message).replace("\\n", " "))
 u = flt(np.array([-3.0, 0.0, 0.0]), [1.0, 0.0], 0.0)
@@ -233,10 +236,10 @@ def test_a_compiler_error_runs_python_naming_the_error(tmp_path: Path) -> None:
 def test_a_bad_cache_entry_is_rebuilt_never_loaded(tmp_path: Path, damage: str) -> None:
     cache = tmp_path / "cache"
     first = _probe(cache)
-    assert first[0].startswith("native: model compiled")
-    entry = Path(first[0].split("(")[1].split(")")[0])
+    assert first[0].startswith("native:") and "COMPILED True" in first
+    entry = Path(first[0].split("(model ")[1].split(")")[0])
     other = _probe(cache, margin=0.5)  # another model's entry in the same directory
-    other_entry = Path(other[0].split("(")[1].split(")")[0])
+    other_entry = Path(other[0].split("(model ")[1].split(")")[0])
     if damage == "corrupt":
         entry.write_bytes(b"\x7fELF not really a shared object")
     elif damage == "foreign":
@@ -244,7 +247,7 @@ def test_a_bad_cache_entry_is_rebuilt_never_loaded(tmp_path: Path, damage: str) 
     else:
         entry.write_bytes(entry.read_bytes()[:1000])
     again = _probe(cache)
-    assert again[0].startswith("native: model compiled"), again  # rebuilt, not loaded
+    assert "COMPILED True" in again, again  # rebuilt, not loaded
     assert again[-1] == first[-1]  # the same answer
 
 

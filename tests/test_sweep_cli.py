@@ -131,7 +131,7 @@ def test_a_grid_by_random_sweep_equals_replaying_every_case(tmp_path) -> None:
                 compared += 1
         assert _csv_without_timing(path.parent / "trajectory.csv") == _csv_without_timing(
             out / "trajectories" / f"{key}.csv")
-    assert compared == 12 * 29  # every deterministic summary field of every case
+    assert compared == 12 * 30  # every deterministic summary field of every case
 
 
 SLOW = """

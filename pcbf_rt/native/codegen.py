@@ -100,7 +100,8 @@ def config(parts: FilterParts) -> list[int]:
               sum(s.rr for s in states), lmi.n_rows if lmi is not None else 0,
               max((s.r for s in states), default=1),
               max((s.n_refine for s in states), default=1), len(big),
-              max((b[1] for b in big), default=1), len(L.piece_names)]
+              max((b[1] for b in big), default=1), len(L.piece_names), L.offsets["x"].start,
+              L.offsets["u_ref"].start, L.offsets["w"].start]
     arrays = [checked, [s.r for s in states], [s.n_refine for s in states],
               [s.row0 for s in states], [s.off for s in states],
               [int(s.predicts) for s in states], [b[0] for b in big], [b[1] for b in big],

@@ -25,18 +25,13 @@ from pcbf_rt.backends import daqp_c
 from pcbf_rt.backends.base import QpStatus
 from pcbf_rt.backends.daqp_ import PRIMAL_TOL, DaqpBackend
 from pcbf_rt.native import numpy_blas
+from pcbf_rt.native import results as R
 from pcbf_rt.native.build import BuildError, Built, build
 from pcbf_rt.native.codegen import MODEL_FUNCTIONS, config, model_source, runtime_source
 
 if TYPE_CHECKING:
     from pcbf_rt.filter_parts import FilterParts
 
-# step outcomes and the results array (csrc/pcbf.h)
-STEP_DONE, STEP_BAD_NUMBERS, STEP_UNSAFE_RAISE, STEP_FALLBACK = 0, 1, 2, 3
-(OUT_QP_STATUS, OUT_ITERATIONS, OUT_SOLVES, OUT_SOLVE_TIME, OUT_GUARD_SCALE, OUT_K_OK,
- OUT_SAFE, OUT_MARGIN, OUT_ROUNDS, OUT_MISSED, OUT_ERR_KIND, OUT_ERR_ROW, OUT_ERR_VALUE,
- OUT_ERR_FLAG, OUT_SHORT_ROW, OUT_SHORT_VALUE, OUT_COLD_RETRIES, OUT_STEP_NS, OUT_H,
- OUT_SIZE) = range(20)
 ERR_NONE, ERR_STATUS, ERR_NONFINITE, ERR_ROW, ERR_SETUP = range(5)
 QP_STATUSES = (QpStatus.SOLVED, QpStatus.INFEASIBLE, QpStatus.MAX_ITER, QpStatus.TIME_LIMIT,
                QpStatus.ERROR)
@@ -65,7 +60,8 @@ class NativeStep:
     """A filter's compiled step, bound to its buffers (module doc).
 
     Attributes:
-        out: The results of the last call, shape (OUT_SIZE,) (``csrc/pcbf.h``).
+        out: The results of the last call (:mod:`pcbf_rt.native.results`), a view of the
+            filter's snapshot.
         runtime: The runtime's shared object and how it was obtained.
         model: The model's evaluation functions' shared object and how it was obtained.
         numpy_blas: Whether the step's products call NumPy's BLAS (as the Python engine).
@@ -93,7 +89,7 @@ class NativeStep:
         init = self._fn(lib, f"{pfx}init", vp, [C.POINTER(C.c_int), C.POINTER(vp),
                                                  C.POINTER(C.c_double), C.POINTER(C.c_int)])
         out = parts._outputs
-        self.out = np.zeros(OUT_SIZE)
+        self.out = parts._snap[parts._spec.results]
         se = parts._se
         self._owner = (se.cuts.owner_rows if se is not None else np.zeros(1, dtype=np.int32))
         self._clock_cb = None if clock is time.perf_counter else _CLOCK(clock)
@@ -163,15 +159,16 @@ class NativeStep:
     def error_text(self, qp: Any) -> str:
         """The last failed solve's message, as the DAQP backend words it."""
         o = self.out
-        kind = int(o[OUT_ERR_KIND])
+        kind = int(o[R.ERR_KIND])
         if kind == ERR_ROW:
-            row = int(o[OUT_ERR_ROW])
-            return f"solution violates row {row} ({qp.owner_of_row(row)}) by {o[OUT_ERR_VALUE]:.3g}"
+            row = int(o[R.ERR_ROW])
+            return (f"solution violates row {row} ({qp.owner_of_row(row)}) by "
+                    f"{o[R.ERR_VALUE]:.3g}")
         if kind == ERR_NONFINITE:
             return "solver returned a non-finite solution"
         if kind == ERR_SETUP:
             return "daqp: the workspace did not set up again"
-        return f"daqp returned status {QP_STATUSES[int(o[OUT_ERR_FLAG])].value}"
+        return f"daqp returned status {QP_STATUSES[int(o[R.ERR_FLAG])].value}"
 
     def __del__(self) -> None:
         handle = getattr(self, "handle", None)

@@ -35,13 +35,13 @@ typedef struct {
     int row_model, row_lmi, row_cuts, row_extra, ng;
     int nchecked, npool;
     int nlmi, lmi_c, lmi_rows, lmi_rmax, lmi_nref_max;
-    int nbig, big_rmax, np;
+    int nbig, big_rmax, np, off_x, off_uref, off_w;
     /* arrays following the header: checked[nchecked]; lmi_r, lmi_nref, lmi_row0, lmi_off,
      * lmi_pred [nlmi each]; big_g, big_r, big_off [nbig each] */
     const int *checked, *lmi_r, *lmi_nref, *lmi_row0, *lmi_off, *lmi_pred, *big_g, *big_r,
         *big_off;
 } pcbf_cfg;
-#define PCBF_CFG_HEADER 27
+#define PCBF_CFG_HEADER 30
 
 #ifdef PCBF_STANDALONE
 #include "api.h"
@@ -117,7 +117,10 @@ enum { QP_SOLVED = 0, QP_INFEASIBLE, QP_MAX_ITER, QP_TIME_LIMIT, QP_ERROR };
 enum { ERR_NONE = 0, ERR_STATUS, ERR_NONFINITE, ERR_ROW, ERR_SETUP };
 
 /* Step outcomes returned to Python. */
-enum { STEP_DONE = 0, STEP_BAD_NUMBERS = 1, STEP_UNSAFE_RAISE = 2, STEP_FALLBACK = 3 };
+enum {
+    STEP_DONE = 0, STEP_BAD_NUMBERS = 1, STEP_UNSAFE_RAISE = 2, STEP_FALLBACK = 3,
+    STEP_BAD_INPUT = 4 /* x, u_ref or w not finite: nothing done, Python names it */
+};
 
 /* Layout of the results array written by every step (read by pcbf_rt/native/engine.py). */
 enum {

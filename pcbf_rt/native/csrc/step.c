@@ -177,8 +177,14 @@ static void pcbf_step_ns(pcbf_state *st) {
 /* One call: the rows, then the rest unless a number is not finite (STEP_BAD_NUMBERS). */
 PCBF_EXPORT int PCBF_API(step)(void *handle) {
     pcbf_state *st = (pcbf_state *)handle;
-    int code;
+    const double *v;
+    double sum = 0.0;
+    int code, i;
     clock_gettime(CLOCK_MONOTONIC, &st->c0);
+    for (i = 0, v = st->inp + st->c.off_x; i < st->c.nx; i++) sum += v[i] - v[i];
+    for (i = 0, v = st->inp + st->c.off_uref; i < st->c.nu; i++) sum += v[i] - v[i];
+    for (i = 0, v = st->inp + st->c.off_w; i < st->c.nw; i++) sum += v[i] - v[i];
+    if (sum != 0.0) return STEP_BAD_INPUT; /* NaN or inf somewhere (v - v is NaN) */
     if (st->c.nchecked > 0) memcpy(st->S.s, st->S.s_next, (size_t)st->c.ns * sizeof(double));
     eval_rows(st);
     if (st->stats[1] - st->stats[1] != 0.0) return STEP_BAD_NUMBERS;
@@ -247,7 +253,7 @@ static int read_cfg(pcbf_state *st, const int *cfg) {
     c->row_cuts = cfg[14]; c->row_extra = cfg[15]; c->ng = cfg[16]; c->nchecked = cfg[17];
     c->npool = cfg[18]; c->nlmi = cfg[19]; c->lmi_c = cfg[20]; c->lmi_rows = cfg[21];
     c->lmi_rmax = cfg[22]; c->lmi_nref_max = cfg[23]; c->nbig = cfg[24]; c->big_rmax = cfg[25];
-    c->np = cfg[26];
+    c->np = cfg[26]; c->off_x = cfg[27]; c->off_uref = cfg[28]; c->off_w = cfg[29];
     n = c->nchecked + 5 * c->nlmi + 3 * c->nbig;
     st->cfg_mem = m = (int *)calloc((size_t)(n > 0 ? n : 1), sizeof(int));
     if (!m) return -1;
