@@ -1,8 +1,9 @@
 """A :class:`~pcbf_rt.filter.SafetyFilter` call on the native engine (:mod:`pcbf_rt.native`).
 
 The call checks its arguments as the Python engine does — except the finiteness of a
-correctly shaped float64 x, u_ref or w, which the native step checks in C (it returns
-``STEP_BAD_INPUT`` and Python then names the argument) — writes them into the input vector,
+correctly shaped float64 x, u_ref or w and the declared bounds of w, which the native step
+checks in C (it returns ``STEP_BAD_INPUT`` and Python then names the argument) — writes them
+into the input vector,
 makes one native call, and keeps the snapshot (whose tail holds the step's results) for the
 record, which ``SafetyFilter.last`` builds when it is read. The rare paths (naming a bad
 number, raising, the fallback solve) run here in Python on the same buffers.
@@ -35,35 +36,43 @@ class NativeSteps(FilterParts):
     """The native engine's call, record and rare paths (module doc)."""
 
     _results: memoryview[float]
+    _w_flat: memoryview[float]
     _x_shape: tuple[int]
     _u_shape: tuple[int]
+    _w_shape: tuple[int]
 
     def _bind_native(self) -> None:
         """Views the native call reads its results and argument shapes through."""
         self._results = flat_view(self._snap[self._spec.results])
+        self._w_flat = flat_view(self._w)
         self._x_shape, self._u_shape = (self._n_x,), (self._n_u,)
+        self._w_shape = (self._n_w,) if self._n_w else (-1,)  # no w: never the fast path
 
     def _native_call(self, x: Any, u_ref: Any, tf: float, w: Any) -> FloatArray:
         """The whole call after the time check (module doc)."""
-        if type(x) is np.ndarray and x.dtype is _F64 and x.shape == self._x_shape:
-            self._x_flat[:] = memoryview(x)  # type: ignore[arg-type]
-        else:
+        try:  # a float64 vector of the right length: copied as it is, checked in C
+            self._x_flat[:] = memoryview(x)
+        except (TypeError, ValueError, NotImplementedError):
             check_vector(x, self._n_x, "x", self._x, self._x_flat)
-        if type(u_ref) is np.ndarray and u_ref.dtype is _F64 and u_ref.shape == self._u_shape:
-            self._uref_flat[:] = memoryview(u_ref)  # type: ignore[arg-type]
-        else:
+        try:
+            self._uref_flat[:] = memoryview(u_ref)
+        except (TypeError, ValueError, NotImplementedError):
             check_vector(u_ref, self._n_u, "u_ref", self._uref, self._uref_flat)
         if self._n_w or w is not None:
-            check_measured(w, self.layout, self._w, self._w_scratch)
+            try:
+                if not self._n_w:
+                    raise TypeError
+                self._w_flat[:] = memoryview(w)
+            except (TypeError, ValueError, NotImplementedError):
+                check_measured(w, self.layout, self._w, self._w_scratch)
         self._t[0] = tf
         nat = self._native
         assert nat is not None
-        code = nat.step(nat.handle)
+        code = nat.step()
         status, slack, error = StepStatus.OPTIMAL, 0.0, ""
         if code:
             status, slack, error = self._native_rare(code, tf, x, u_ref, w)
-        res = self._results
-        if res[R.K_OK] <= 0.0 or res[R.SAFE] <= 0.0 or res[R.SHORT_ROW] >= 0.0:
+        if self._results[R.FLAG] > 0.0:
             status, error = self._native_flags(status, error)
         data = self._snap.copy()
         self._last, self._last_raw = None, (tf, data, status, slack, error)

@@ -11,6 +11,7 @@ clearing the module's handle to DAQP's functions, which the test says it does).
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import runpy
@@ -266,3 +267,19 @@ def test_concurrent_first_builds_of_one_model_share_one_entry(tmp_path: Path) ->
     with warnings.catch_warnings():
         warnings.simplefilter("error", NativeEngineWarning)
         assert len(list(cache.glob("*.so"))) == 2  # the runtime and the model
+
+
+def test_filters_beyond_the_fast_slots_run_the_same_step() -> None:
+    """The first 64 native filters of a process get a zero-argument entry point; the others
+    call the step with their handle: the same answers."""
+    model = UNICYCLE["model"]()
+    flts = [SafetyFilter(model, dt=0.01, engine="native") for _ in range(70)]
+    x = np.array([-3.0, 0.0, 0.0])
+    us = [f(x, np.array([1.0, 0.5]), 0.0) for f in flts]
+    kinds = [type(f._native.step).__name__ for f in flts]
+    assert "partial" in kinds and kinds[0] != "partial"
+    assert all(np.array_equal(u, us[0]) for u in us)
+    del flts, kinds  # their slots return for the next filters
+    gc.collect()
+    assert type(SafetyFilter(model, dt=0.01, engine="native")._native.step).__name__ != \
+        "partial"

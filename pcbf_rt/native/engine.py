@@ -14,6 +14,7 @@ as :mod:`pcbf_rt.backends.daqp_c` does).
 from __future__ import annotations
 
 import ctypes as C
+import functools
 import time
 from collections.abc import Callable
 from importlib.metadata import version
@@ -114,6 +115,9 @@ class NativeStep:
             for suffix in ("", "_work"):
                 ptrs.append(C.cast(getattr(model.lib, f"{model.prefix}{kind}{suffix}"),
                                    vp).value)
+        bounds = parts.layout.measured_bounds
+        self._w_bounds = np.array([b[0] for b in bounds] + [b[1] for b in bounds] + [0.0])
+        ptrs.append(self._w_bounds.ctypes.data)
         self._ptrs = (vp * len(ptrs))(*ptrs)
         cfg = config(parts)
         self._cfg = (C.c_int * len(cfg))(*cfg)
@@ -131,7 +135,13 @@ class NativeStep:
             raise BuildError(f"DAQP's workspace did not set up or validate in C (code "
                              f"{error.value})")
         self.handle: C.c_void_p | None = vp(handle)
-        self.step = self._step  # the hot path: step(handle)
+        slot = self._fn(lib, f"{pfx}claim_slot", C.c_int, [vp])(self.handle)
+        if slot >= 0:  # the hot path: a zero-argument call that keeps the GIL (PyDLL)
+            fast = getattr(C.PyDLL(str(runtime.path)), f"{pfx}step_{slot}")
+            fast.restype, fast.argtypes = C.c_int, []
+            self.step: Callable[[], int] = fast
+        else:
+            self.step = functools.partial(self._step, self.handle)
 
     @staticmethod
     def _fn(lib: C.CDLL, name: str, res: Any, args: list[Any]) -> Any:

@@ -6,4 +6,6 @@ The results sit in the filter's snapshot buffer (:class:`~pcbf_rt.record.RecordS
 
 (QP_STATUS, ITERATIONS, SOLVES, SOLVE_TIME, GUARD_SCALE, K_OK, SAFE, MARGIN, ROUNDS, MISSED,
  ERR_KIND, ERR_ROW, ERR_VALUE, ERR_FLAG, SHORT_ROW, SHORT_VALUE, COLD_RETRIES, STEP_NS, H,
- SIZE) = range(20)
+ FLAG, SIZE) = range(21)
+"""FLAG is 1 when the record needs more than the common case's words: a sample or k⁺
+outside the safe set, or a row short of its one-step condition."""

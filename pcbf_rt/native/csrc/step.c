@@ -13,7 +13,7 @@ enum {
     P_DAQP_SOLVE, P_DAQP_FIRST_VIOLATING, P_DAQP_SETUP, P_DAQP_ALLOC_SETTINGS,
     P_DAQP_DEFAULT_SETTINGS, P_DAQP_FREE_WORKSPACE, P_DAQP_FREE_LDP, P_BLAS_DGEMM,
     P_BLAS_DGEMV, P_BLAS_DDOT, P_FN_ROWS, P_FN_ROWS_WORK, P_FN_NEXT, P_FN_NEXT_WORK,
-    P_FN_CUT, P_FN_CUT_WORK, P_COUNT
+    P_FN_CUT, P_FN_CUT_WORK, P_W_BOUNDS, P_COUNT
 };
 enum {
     PR_SAFE_TOL = 0, PR_SE_TOL, PR_GUARD_TAU, PR_GUARD_SAFE_TOL, PR_LMI_TOL, PR_VERIFY_TOL,
@@ -43,6 +43,7 @@ typedef struct {
     pcbf_lmi L;
     pcbf_se S;
     double safe_tol;
+    const double *w_lo, *w_hi; /* the measured inputs' declared bounds */
     int policy_raise, max_rounds;
     /* the step in progress */
     double t0;
@@ -136,6 +137,7 @@ static void post_solve(pcbf_state *st, int kept) {
         }
         se_carry(&st->S, kept);
     }
+    o[OUT_FLAG] = !(o[OUT_SAFE] > 0.0 && k_ok) || o[OUT_SHORT_ROW] >= 0.0;
 }
 
 /* From the margin test on (after the rows; after naming a bad number). */
@@ -183,7 +185,10 @@ PCBF_EXPORT int PCBF_API(step)(void *handle) {
     clock_gettime(CLOCK_MONOTONIC, &st->c0);
     for (i = 0, v = st->inp + st->c.off_x; i < st->c.nx; i++) sum += v[i] - v[i];
     for (i = 0, v = st->inp + st->c.off_uref; i < st->c.nu; i++) sum += v[i] - v[i];
-    for (i = 0, v = st->inp + st->c.off_w; i < st->c.nw; i++) sum += v[i] - v[i];
+    for (i = 0, v = st->inp + st->c.off_w; i < st->c.nw; i++) {
+        sum += v[i] - v[i];
+        if (!(st->w_lo[i] <= v[i] && v[i] <= st->w_hi[i])) return STEP_BAD_INPUT;
+    }
     if (sum != 0.0) return STEP_BAD_INPUT; /* NaN or inf somewhere (v - v is NaN) */
     if (st->c.nchecked > 0) memcpy(st->S.s, st->S.s_next, (size_t)st->c.ns * sizeof(double));
     eval_rows(st);
@@ -211,6 +216,89 @@ PCBF_EXPORT void PCBF_API(finish)(void *handle, int extra_iterations) {
     pcbf_step_ns(st);
 }
 
+/* Zero-argument entry points, one per slot: a ctypes call without arguments costs less than
+ * half of one with a pointer argument, measured, so each filter claims a slot at init and
+ * Python calls its slot's step (with the pointer argument when all slots are taken). */
+#define PCBF_SLOTS 64
+static pcbf_state *pcbf_slot[PCBF_SLOTS];
+#define PCBF_SLOT(i) \
+    PCBF_EXPORT int PCBF_API(step_##i)(void) { return PCBF_API(step)(pcbf_slot[i]); }
+PCBF_SLOT(0)
+PCBF_SLOT(1)
+PCBF_SLOT(2)
+PCBF_SLOT(3)
+PCBF_SLOT(4)
+PCBF_SLOT(5)
+PCBF_SLOT(6)
+PCBF_SLOT(7)
+PCBF_SLOT(8)
+PCBF_SLOT(9)
+PCBF_SLOT(10)
+PCBF_SLOT(11)
+PCBF_SLOT(12)
+PCBF_SLOT(13)
+PCBF_SLOT(14)
+PCBF_SLOT(15)
+PCBF_SLOT(16)
+PCBF_SLOT(17)
+PCBF_SLOT(18)
+PCBF_SLOT(19)
+PCBF_SLOT(20)
+PCBF_SLOT(21)
+PCBF_SLOT(22)
+PCBF_SLOT(23)
+PCBF_SLOT(24)
+PCBF_SLOT(25)
+PCBF_SLOT(26)
+PCBF_SLOT(27)
+PCBF_SLOT(28)
+PCBF_SLOT(29)
+PCBF_SLOT(30)
+PCBF_SLOT(31)
+PCBF_SLOT(32)
+PCBF_SLOT(33)
+PCBF_SLOT(34)
+PCBF_SLOT(35)
+PCBF_SLOT(36)
+PCBF_SLOT(37)
+PCBF_SLOT(38)
+PCBF_SLOT(39)
+PCBF_SLOT(40)
+PCBF_SLOT(41)
+PCBF_SLOT(42)
+PCBF_SLOT(43)
+PCBF_SLOT(44)
+PCBF_SLOT(45)
+PCBF_SLOT(46)
+PCBF_SLOT(47)
+PCBF_SLOT(48)
+PCBF_SLOT(49)
+PCBF_SLOT(50)
+PCBF_SLOT(51)
+PCBF_SLOT(52)
+PCBF_SLOT(53)
+PCBF_SLOT(54)
+PCBF_SLOT(55)
+PCBF_SLOT(56)
+PCBF_SLOT(57)
+PCBF_SLOT(58)
+PCBF_SLOT(59)
+PCBF_SLOT(60)
+PCBF_SLOT(61)
+PCBF_SLOT(62)
+PCBF_SLOT(63)
+
+/* Claim a slot for a filter: its index, or -1 when all are taken. */
+PCBF_EXPORT int PCBF_API(claim_slot)(void *handle) {
+    int i;
+    for (i = 0; i < PCBF_SLOTS; i++)
+        if (!pcbf_slot[i]) {
+            pcbf_slot[i] = (pcbf_state *)handle;
+            return i;
+        }
+    return -1;
+}
+
 /* SafetyFilter.reset: no kept cuts, no margins, a new DAQP workspace. */
 PCBF_EXPORT int PCBF_API(reset)(void *handle) {
     pcbf_state *st = (pcbf_state *)handle;
@@ -226,7 +314,10 @@ PCBF_EXPORT void PCBF_API(set_guard)(void *handle, int on) {
 
 PCBF_EXPORT void PCBF_API(free)(void *handle) {
     pcbf_state *st = (pcbf_state *)handle;
+    int i;
     if (!st) return;
+    for (i = 0; i < PCBF_SLOTS; i++)
+        if (pcbf_slot[i] == st) pcbf_slot[i] = NULL;
     daqp_close(&st->B);
     if (st->c.nlmi > 0) lmi_free(&st->L);
     if (st->c.nchecked > 0) se_free(&st->S);
@@ -337,6 +428,8 @@ PCBF_EXPORT void *PCBF_API(init)(const int *cfg, void **p, const double *pr, int
     st->res_next[5] = (double *)p[P_XNEXT];
     st->res_cut[0] = (double *)p[P_J];
     st->clock = (double (*)(void))p[P_CLOCK];
+    st->w_lo = (const double *)p[P_W_BOUNDS];
+    st->w_hi = st->w_lo + c->nw;
     if (p[P_BLAS_DGEMM] && p[P_BLAS_DGEMV] && p[P_BLAS_DDOT]) { /* NumPy's BLAS */
         pcbf_dgemm = (pcbf_dgemm_t)p[P_BLAS_DGEMM];
         pcbf_dgemv = (pcbf_dgemv_t)p[P_BLAS_DGEMV];
