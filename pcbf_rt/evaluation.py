@@ -48,6 +48,8 @@ class RowSpec:
         soft: Whether the infeasibility slack may relax it (docs/design.md §6).
         checked: Whether the one-step check (and its margin) applies (docs/design.md §5).
         pattern: Which columns of z it may touch, length n_z.
+        affine: Whether its one-step condition D is affine in z (a cut is then exact; a
+            checked row only).
     """
 
     owner: str
@@ -55,6 +57,7 @@ class RowSpec:
     soft: bool
     checked: bool
     pattern: tuple[bool, ...]
+    affine: bool = False
 
 
 @dataclass(frozen=True)
@@ -82,6 +85,9 @@ class ModelLayout:
         gains: (what, γ) of every linear class-K function, for the bound γ·dt ≤ 1.
         measured_bounds: (lo, hi) of each measured input (checked on every call).
         lmi_options: The LMI block's (n_refine, tol, predict) (:mod:`pcbf_rt.constraints.lmi`).
+        unit_pairs: Indices (c, s) of k's rotations, which must stay unit vectors
+            (:mod:`pcbf_rt.symbolic.lie`).
+        piece_degrees: Relative degree of each barrier piece (1 unless high-order).
     """
 
     name: str
@@ -104,6 +110,8 @@ class ModelLayout:
     gains: tuple[tuple[str, float], ...] = ()
     measured_bounds: tuple[tuple[float, float], ...] = ()
     lmi_options: tuple[int | None, float, bool] = (None, 1e-6, True)
+    unit_pairs: tuple[tuple[int, int], ...] = ()
+    piece_degrees: tuple[int, ...] = ()
     offsets: dict[str, slice] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

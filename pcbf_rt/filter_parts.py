@@ -367,7 +367,8 @@ def compile_parts(flt: Any, problem: Any, options: SolverOptions | None, fallbac
     flt._big_lmis = [(len(L.rho_names) + i, r) for i, r in enumerate(L.lmi_sizes) if r > 2]
     row_tol = flt.backend.row_tol
     flt._se = (SampleExact(checked, snap[spec.margins], out.lo,
-                           out.D, out.E, out.J, z, ev.cut, cuts, SAMPLE_TOL_ROWS * row_tol)
+                           out.D, out.E, out.J, z, ev.cut, cuts, SAMPLE_TOL_ROWS * row_tol,
+                           [r.affine for r in L.rows])
                if cuts is not None else None)
     flt._guard = Guard(out.g, out.R_next, flt._big_lmis, flt._kdot, flt._eval_next,
                        GUARD_TOL + row_tol, flt.safe_tol)

@@ -48,10 +48,14 @@ CUSHION = 0.25
 step's answer differs by O(dt); without a cushion, margins carried over at exactly E_j needed
 a re-solve on most binding steps (docs/design.md §5)."""
 OVERSHOOT = 0.5
-"""A cut aims past its linearisation by this fraction of the violation: ∂D_j/∂z·(z' − z) +
-D_j(z) ≥ ε + OVERSHOOT·|D_j(z)|. Where the exact set meets another row at a tangency, plain
-cuts close in only linearly (the violation fell about fourfold per round, measured); aiming
-past it reaches D_j ≥ −ε within the round budget (docs/design.md §5)."""
+"""A cut of a row whose one-step condition is not affine in z aims past its linearisation by
+this fraction of the violation: ∂D_j/∂z·(z' − z) + D_j(z) ≥ ε + OVERSHOOT·|D_j(z)|. Where the
+exact set meets another row at a tangency, plain cuts close in only linearly (the violation
+fell about fourfold per round, measured); aiming past it reaches D_j ≥ −ε within the round
+budget. The cut of a row whose D_j is affine in z is exact and aims at ε: an overshoot would
+only over-tighten it — by a quarter of the leader's speed when a leader stops in the
+high-order cruise (a ρ linear in k whose rate jumps), which made that step infeasible
+(docs/design.md §5)."""
 ROUNDS = 6
 """Most cut rounds (re-solves) per step."""
 
@@ -114,7 +118,8 @@ class SampleExact:
 
     def __init__(self, rows: list[int], s: FloatArray, lo: FloatArray,
                  D: FloatArray, E: FloatArray, J: FloatArray, z: FloatArray,
-                 cut: Callable[[], None], cuts: CutRows, tol: float) -> None:
+                 cut: Callable[[], None], cuts: CutRows, tol: float,
+                 affine: list[bool] | None = None) -> None:
         """Bind to the buffers.
 
         Args:
@@ -128,6 +133,8 @@ class SampleExact:
             cut: Evaluates J at the input vector's z (the answer).
             cuts: The pool the cuts go into (bound to the QP).
             tol: ε > 0.
+            affine: Per smooth row, whether its one-step condition is affine in z (its cuts
+                then aim at ε, else :data:`OVERSHOOT` past it); none by default.
         """
         self.rows = rows
         self.tol = tol
@@ -137,6 +144,7 @@ class SampleExact:
         self._J, self._z, self._cut = J, z, cut
         self._D, self._E = D, E
         self._sv = s
+        self._over = [0.0 if a else OVERSHOOT for a in (affine or [False] * s.size)]
         self._used = self._written = 0
         self._cut_rows: set[int] = set()  # rows cut in a round of this step
         self._sticky: list[int] = []  # rows that start the next step with a predicted cut
@@ -169,7 +177,7 @@ class SampleExact:
                 self._write(i, D[i])
 
     def _write(self, i: int, d: float) -> None:
-        """Put row i's cut at the answer (D_i(z) = d) into the pool.
+        """Put row i's cut at the answer (D_i(z) = d) into the pool (:data:`OVERSHOOT`).
 
         Row i itself is lifted for the rest of the step: its cuts stand for it, and the
         first-order row can contradict the exact condition it approximates (a target that
@@ -179,7 +187,7 @@ class SampleExact:
         pool, J = self.cuts, self._J
         slot = self._written % pool.n_rows
         pool.A[slot] = J[i]
-        pool.lo[slot] = (float(J[i] @ self._z) - d + self.tol + OVERSHOOT * max(-d, 0.0)
+        pool.lo[slot] = (float(J[i] @ self._z) - d + self.tol + self._over[i] * max(-d, 0.0)
                          if d > -INF else INF)
         pool.owner_rows[slot] = i
         self._written += 1

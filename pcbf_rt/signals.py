@@ -212,13 +212,13 @@ class SinusoidSum(Signal):
                                  enumerate(zip(self.amplitudes, self.omegas, strict=True)))
 
     def expr(self, t: Any) -> Any:
-        """Offset + Σ aᵢ cos(ωᵢ t + φᵢ)."""
+        """Offset + Σ aᵢ cos(ωᵢ t + φᵢ), summed as :meth:`value` sums (the terms first)."""
         import casadi as ca
 
-        out = 0.0 * t + self.offset
+        terms = 0.0 * t
         for i, (a, w) in enumerate(zip(self.amplitudes, self.omegas, strict=True)):
-            out = out + a * ca.cos(w * t + self._phase(i))
-        return out
+            terms = terms + a * ca.cos(w * t + self._phase(i))
+        return self.offset + terms
 
     def rate(self, t: float) -> float:
         """Return the derivative of the sum."""

@@ -105,5 +105,5 @@ def config(parts: FilterParts) -> list[int]:
     arrays = [checked, [s.r for s in states], [s.n_refine for s in states],
               [s.row0 for s in states], [s.off for s in states],
               [int(s.predicts) for s in states], [b[0] for b in big], [b[1] for b in big],
-              [b[2] for b in big]]
+              [b[2] for b in big], [int(r.affine) for r in L.rows] + [0] * (L.n_s == 0)]
     return header + [v for a in arrays for v in a]

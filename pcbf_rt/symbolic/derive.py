@@ -23,6 +23,7 @@ and two functions of it, built here once per model:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -49,6 +50,7 @@ class Derived:
     rows_fn: ca.Function
     next_fn: ca.Function
     cut_fn: ca.Function
+    piece_degrees: tuple[int, ...] = ()
 
 
 class _Symbols:
@@ -109,7 +111,9 @@ def derive(model: Model, W: ca.DM) -> Derived:
     f, g = affine_dynamics(model)
     n_u, n_kd = sy.n_u, sy.n_kd
     check_dependence(model)
-    s = SX.sym("s", _n_rows(model))
+    degrees = [relative_degree(model, p, p.expr, f, g) if p.rows is None else 1
+               for p in model.pieces]
+    s = SX.sym("s", _n_rows(model, degrees))
     names = {p.name for p in model.pieces}
     for flag in model.flags:
         if flag not in names:
@@ -141,14 +145,14 @@ def derive(model: Model, W: ca.DM) -> Derived:
     k_next = _retract(model, sy.k, sy.dt * sy.z[n_u:])
     t_next = sy.t + sy.dt
 
-    def one_step(phi: SX, alpha: ca.Function, with_x: bool) -> SX:
+    def one_step(phi: SX, alpha: Callable[[SX], SX], with_x: bool) -> SX:
         w, w_next = worst_next(model, phi)
         old = [sy.k, sy.t, w, *([sy.x] if with_x else [])]
         new = [k_next, t_next, w_next, *([x_next] if with_x else [])]
         return (ca.substitute([phi], old, new)[0] - phi) / sy.dt + alpha(phi)
 
     def add(owner: str, kind: str, soft: bool, row: Row, lo0: SX, imposed: SX,
-            phi: SX | None, alpha: ca.Function | None, with_x: bool) -> None:
+            phi: SX | None, alpha: Callable[[SX], SX] | None, with_x: bool) -> None:
         i = len(specs)
         au, ak = coefficients(model, row, n_u, n_kd, owner)
         a = ca.horzcat(au, ak)
@@ -156,9 +160,11 @@ def derive(model: Model, W: ca.DM) -> Derived:
         if row.when == "imposed":
             lo = ca.if_else(imposed, lo, -INF)
         checked = phi is not None
+        affine = False
         if checked:
             assert alpha is not None and phi is not None
             d = one_step(phi, alpha, with_x)
+            affine = not ca.depends_on(ca.jacobian(d, sy.z), sy.z)
             d_rows.append(ca.if_else(imposed, d, INF))
             e_rows.append(ca.if_else(imposed, ca.mtimes(a, sy.z) - lo0 - d, 0))
         else:
@@ -169,21 +175,30 @@ def derive(model: Model, W: ca.DM) -> Derived:
         hi_rows.append(SX(row.hi))
         chk.append(ca.sum1(ca.vec(a)) + lo0 + (SX(0) if math.isinf(_const(row.hi)) else row.hi))
         pattern = tuple(not a[0, c].is_zero() for c in range(n_u + n_kd))
-        specs.append(RowSpec(owner, kind, soft, checked, pattern))
+        specs.append(RowSpec(owner, kind, soft, checked, pattern, affine))
 
     alpha = ca.Function("alpha", [y := SX.sym("y")], [model.alpha_fn(y)])
     alpha_rho = ca.Function("alpha_rho", [y], [model.alpha_rho_fn(y)])
-    for p, e, imp in zip(model.pieces, h, on, strict=True):
+    for p, e, imp, r in zip(model.pieces, h, on, degrees, strict=True):
         if p.rows is None:
-            hx = ca.jacobian(e, sy.x)
-            lo0 = (-ca.mtimes(hx, f) - ca.jacobian(e, sy.t) - rate_term(model, e, p.name)
-                   - alpha(e) + p.sampled_margin * sy.dt)
-            row = Row(u=ca.mtimes(hx, g), kdot=_tangent_jac(sy, e))
-            check = p.sample_exact and not _exact(sy, e, f, g)
-            add(p.name, "piece", True, row, lo0, imp, e if check else None, alpha, True)
+            phi = e
+            for j in range(1, r):  # the high-order chain (docs/design.md §8)
+                a_j = p.alphas[j - 1] if j <= len(p.alphas) else alpha
+                nxt = (ca.mtimes(ca.jacobian(phi, sy.x), f) + ca.jacobian(phi, sy.t)
+                       + rate_term(model, phi, p.name) + a_j(phi))
+                check = p.sample_exact and not _exact(sy, phi, f, g)
+                add(p.name, "piece", True, Row(kdot=_tangent_jac(sy, phi)), -nxt, imp,
+                    phi if check else None, a_j, True)
+                phi = nxt
+            hx = ca.jacobian(phi, sy.x)
+            lo0 = (-ca.mtimes(hx, f) - ca.jacobian(phi, sy.t) - rate_term(model, phi, p.name)
+                   - alpha(phi) + p.sampled_margin * sy.dt)
+            row = Row(u=ca.mtimes(hx, g), kdot=_tangent_jac(sy, phi))
+            check = p.sample_exact and not _exact(sy, phi, f, g)
+            add(p.name, "piece", True, row, lo0, imp, phi if check else None, alpha, True)
         else:
-            for j, r in enumerate(p.rows):
-                add(p.name, "piece", True, r, SX(r.lo), imp,
+            for j, cr in enumerate(p.rows):
+                add(p.name, "piece", True, cr, SX(cr.lo), imp,
                     e if p.sample_exact and j == 0 else None, alpha, True)
     for c in model.rhos:
         e = c.expr
@@ -194,8 +209,8 @@ def derive(model: Model, W: ca.DM) -> Derived:
             add(c.name, "rho", True, Row(kdot=_tangent_jac(sy, e)), lo0, SX(1),
                 e if check else None, alpha_rho, False)
         else:
-            for j, r in enumerate(c.rows):
-                add(c.name, "rho", True, r, SX(r.lo), SX(1),
+            for j, cr in enumerate(c.rows):
+                add(c.name, "rho", True, cr, SX(cr.lo), SX(1),
                     e if c.sample_exact and j == 0 else None, alpha_rho, False)
     for ex in model.extras:
         add(ex.name, "row", ex.soft, ex.row, SX(ex.row.lo), SX(1), None, None, False)
@@ -251,7 +266,47 @@ def derive(model: Model, W: ca.DM) -> Derived:
     next_fn = ca.Function(f"{model.name}_next", [inp], [ca.densify(resolve(e)) for e in next_out])
     cut_fn = ca.Function(f"{model.name}_cut", [inp], [ca.densify(resolve(cut.T))])
     return Derived(tuple(specs), tuple(sizes), tuple(depends), inp.numel(), rows_fn, next_fn,
-                   cut_fn)
+                   cut_fn, tuple(degrees))
+
+
+MAX_DEGREE = 6
+"""Relative degrees searched by ``relative_degree="auto"``."""
+
+
+def relative_degree(model: Model, p: Any, h: SX, f: SX, g: SX) -> int:
+    """The relative degree of piece ``p`` (h) with respect to u, checked against its setting.
+
+    r is the smallest j with L_g L_f^{j−1} h not identically zero, where the time
+    derivatives include ∂/∂t (the chain's α terms do not change it: their L_g vanishes with
+    the previous level's). An unset r is 1 unchecked: the paper's condition on ḣ, where
+    k̇ enters through ∂h/∂k even when u does not.
+
+    Raises:
+        ProblemError: If the piece's ``relative_degree`` is not r, or no r ≤ MAX_DEGREE
+            exists for ``"auto"``.
+    """
+    want = p.relative_degree
+    if want is None:
+        # the paper's condition on ḣ: k̇ enters through ∂h/∂k, so u need not appear
+        return 1
+    phi, found = h, None
+    for j in range(1, MAX_DEGREE + 1):
+        lg = ca.mtimes(ca.jacobian(phi, model.x), g)
+        if not all(SX(lg[0, i]).is_zero() for i in range(lg.size2())):
+            found = j
+            break
+        phi = ca.mtimes(ca.jacobian(phi, model.x), f) + ca.jacobian(phi, model.t)
+    if want == "auto":
+        if found is None:
+            raise ProblemError(f"barrier piece {p.name!r}: u does not appear in its first "
+                               f"{MAX_DEGREE} time derivatives (no relative degree)")
+        return found
+    if found != want:
+        says = (f"u first appears in derivative {found}" if found is not None else
+                f"u does not appear in its first {MAX_DEGREE} time derivatives")
+        raise ProblemError(f"barrier piece {p.name!r}: relative_degree = {want}, but {says} "
+                           f"(L_g L_f^{{r−1}} h ≠ 0 defines r)")
+    return want
 
 
 def _joined(spec: RowSpec, cut: SX, i: int) -> RowSpec:
@@ -259,7 +314,7 @@ def _joined(spec: RowSpec, cut: SX, i: int) -> RowSpec:
     sp = cut.sparsity()
     cols = {c for c in range(cut.size2()) if sp.has_nz(i, c)}
     pattern = tuple(p or c in cols for c, p in enumerate(spec.pattern))
-    return RowSpec(spec.owner, spec.kind, spec.soft, spec.checked, pattern)
+    return RowSpec(spec.owner, spec.kind, spec.soft, spec.checked, pattern, spec.affine)
 
 
 def _exact(sy: _Symbols, phi: SX, f: SX, g: SX) -> bool:
@@ -299,7 +354,8 @@ def _const(e: Any) -> float:
     return float(sx) if sx.is_constant() else math.nan
 
 
-def _n_rows(model: Model) -> int:
-    return (sum(1 if p.rows is None else len(p.rows) for p in model.pieces)
+def _n_rows(model: Model, degrees: list[int]) -> int:
+    return (sum(r if p.rows is None else len(p.rows) for p, r in zip(model.pieces, degrees,
+                                                                     strict=True))
             + sum(1 if c.rows is None else len(c.rows) for c in model.rhos)
             + len(model.extras))

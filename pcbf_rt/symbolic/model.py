@@ -98,6 +98,9 @@ class Piece:
     sampled_margin: float
     rows: tuple[Row, ...] | None
     sample_exact: bool
+    relative_degree: int | str | None = None
+    alphas: tuple[Callable[[SX], SX], ...] = ()
+    gains: tuple[float | None, ...] = ()
 
 
 @dataclass
@@ -242,6 +245,27 @@ class Model:
         block = ParamBlock.euclidean(_names(names, "param"), init)
         return self._add_block(block).sym
 
+    def param_so2(self, name: str, angle: float = 0.0) -> SX:
+        """Declare a rotation parameter q ∈ SO(2) starting at ``angle`` [rad].
+
+        Stored as (c, s) = (cos θ, sin θ), coordinates ``<name>_c``, ``<name>_s``; its k̇ is
+        one angular velocity and the k-step the exponential map (:mod:`pcbf_rt.symbolic.lie`).
+        Returns (c, s), shape (2, 1).
+        """
+        from pcbf_rt.symbolic.lie import so2_block
+
+        return self._add_block(so2_block(name, angle)).sym
+
+    def param_se2(self, name: str, pose: Expr = (0.0, 0.0, 0.0)) -> SX:
+        """Declare a pose parameter q ∈ SE(2) starting at ``pose`` = (x, y, θ) [m, m, rad].
+
+        Stored as (x, y, c, s); its k̇ is the body-frame twist (v_x, v_y, ω) and the k-step
+        the exponential map (:mod:`pcbf_rt.symbolic.lie`). Returns (x, y, c, s), shape (4, 1).
+        """
+        from pcbf_rt.symbolic.lie import se2_block
+
+        return self._add_block(se2_block(name, pose)).sym
+
     def param_symmetric(self, name: str, n: int, init: Expr = None) -> SX:
         """Declare a symmetric n×n matrix parameter (its n(n+1)/2 upper-triangle entries).
 
@@ -309,8 +333,15 @@ class Model:
 
     def barrier(self, name: str, expr: Expr, *, activity_margin: float = math.inf,
                 sampled_margin: float = 0.0, rows: Sequence[Row] | None = None,
-                sample_exact: bool | None = None) -> None:
+                sample_exact: bool | None = None,
+                relative_degree: int | str | None = None,
+                alphas: Sequence[float | Callable[[SX], Expr]] = ()) -> None:
         """Add a barrier piece h_j(x, k, t, w); h = min_j h_j (eq. 12).
+
+        A piece of relative degree r > 1 (u appears first in its r-th time derivative) gets
+        the high-order chain φ_0 = h, φ_j = L_f φ_{j−1} + ∂φ_{j−1}/∂t + α_j(φ_{j−1}) and one
+        row per level (docs/design.md §8): φ_j + ∂φ_{j−1}/∂k·k̇ ≥ 0 for j = 1..r−1, and the
+        rate row of φ_{r−1} with the model's α.
 
         Args:
             name: Unique piece name.
@@ -323,12 +354,29 @@ class Model:
                 rows (which carry their own discretisation). A default row that is exact by
                 construction (h affine in (x, k, t), constant f and g, a Euclidean k, no
                 measured input) is never checked: it needs nothing more.
+            relative_degree: r ≥ 1, or ``"auto"``: the smallest r with L_g L_f^{r−1} h ≠ 0
+                (checked at compile time either way; a wrong r is a ``ProblemError``). Unset:
+                1 without the check (eq. 9, where k̇ may act through ∂h/∂k alone).
+            alphas: α_1..α_{r−1} of the chain: gains γ (α(y) = γy) or functions of an SX y
+                (which may use k); levels not given use the model's ``alpha``.
         """
         self._check_margins(name, activity_margin, sampled_margin)
         custom = tuple(rows) if rows is not None else None
+        if relative_degree is not None and relative_degree != "auto" and not (
+                isinstance(relative_degree, int) and not isinstance(relative_degree, bool)
+                and relative_degree >= 1):
+            raise ProblemError(f"barrier piece {name!r}: relative_degree must be an integer "
+                               f"≥ 1 or 'auto', got {relative_degree!r}")
+        if custom is not None and (relative_degree not in (None, 1) or alphas):
+            raise ProblemError(f"barrier piece {name!r}: custom rows and a high-order chain "
+                               f"(relative_degree, alphas) exclude each other")
+        fns = tuple(_gain_or_fn(a, f"barrier piece {name!r}: alphas[{i}]")
+                    for i, a in enumerate(alphas))
+        gains = tuple(float(a) if isinstance(a, (int, float)) else None for a in alphas)
         self.pieces.append(Piece(self._new(name), as_sx(expr), float(activity_margin),
                                  float(sampled_margin), custom,
-                                 custom is None if sample_exact is None else bool(sample_exact)))
+                                 custom is None if sample_exact is None else bool(sample_exact),
+                                 relative_degree, fns, gains))
         self.version += 1
 
     def rho(self, name: str, expr: Expr, *, sampled_margin: float = 0.0,

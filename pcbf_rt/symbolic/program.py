@@ -75,6 +75,8 @@ def _gains(model: Model) -> tuple[tuple[str, float], ...]:
     if model.rhos and isinstance(model.alpha_rho, (int, float)):
         out.append(("alpha_rho", float(model.alpha_rho)))
     out += [(f"gamma of LMI {L.name!r}", L.gamma) for L in model.lmis]
+    out += [(f"alphas[{i}] of barrier piece {p.name!r}", a) for p in model.pieces
+            for i, a in enumerate(p.gains) if a is not None]
     return tuple(out)
 
 
@@ -108,7 +110,8 @@ def compile_model(model: Model) -> Program:
         lmi_depends=derived.lmi_depends, rows=derived.rows, inputs=model.polytope, W=W, V=V,
         mu=float(model.mu), k0=model.k0, gains=_gains(model),
         measured_bounds=tuple(m.bounds for m in model.measured_inputs),
-        lmi_options=(model.lmi_refine, model.lmi_tol, model.lmi_predict))
+        lmi_options=(model.lmi_refine, model.lmi_tol, model.lmi_predict),
+        unit_pairs=_unit_pairs(model), piece_degrees=derived.piece_degrees)
     if layout.n_in != derived.n_in:  # pragma: no cover - one layout, two places
         raise ProblemError("internal: evaluator input layout mismatch")
     _check_retraction(model, derived, layout)
@@ -119,6 +122,19 @@ def compile_model(model: Model) -> Program:
     program = Program(layout, make, model)
     model._program = (model.version, program)  # type: ignore[attr-defined]
     return program
+
+
+def _unit_pairs(model: Model) -> tuple[tuple[int, int], ...]:
+    from pcbf_rt.symbolic.lie import SE2, SO2
+
+    out, at = [], 0
+    for b in model.blocks:
+        if b.space is SO2:
+            out.append((at, at + 1))
+        elif b.space is SE2:
+            out.append((at + 2, at + 3))
+        at += b.dim
+    return tuple(out)
 
 
 def _check_retraction(model: Model, derived: Derived, layout: ModelLayout) -> None:

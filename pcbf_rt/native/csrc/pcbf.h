@@ -37,9 +37,9 @@ typedef struct {
     int nlmi, lmi_c, lmi_rows, lmi_rmax, lmi_nref_max;
     int nbig, big_rmax, np, off_x, off_uref, off_w;
     /* arrays following the header: checked[nchecked]; lmi_r, lmi_nref, lmi_row0, lmi_off,
-     * lmi_pred [nlmi each]; big_g, big_r, big_off [nbig each] */
+     * lmi_pred [nlmi each]; big_g, big_r, big_off [nbig each]; affine [ns] */
     const int *checked, *lmi_r, *lmi_nref, *lmi_row0, *lmi_off, *lmi_pred, *big_g, *big_r,
-        *big_off;
+        *big_off, *affine;
 } pcbf_cfg;
 #define PCBF_CFG_HEADER 30
 

@@ -61,7 +61,8 @@ static void se_write(pcbf_se *S, int i, double d) {
     double *a = S->pool_A + (size_t)slot * cf->nz, dot = np_dot(cf->nz, Ji, 1, S->z, 1);
     S->lo[i] = -PCBF_INF;
     for (c = 0; c < cf->nz; c++) a[c] = Ji[c];
-    S->pool_lo[slot] = d > -PCBF_INF ? dot - d + S->tol + PCBF_OVERSHOOT * fmax(-d, 0.0)
+    S->pool_lo[slot] = d > -PCBF_INF
+                           ? dot - d + S->tol + (cf->affine[i] ? 0.0 : PCBF_OVERSHOOT) * fmax(-d, 0.0)
                                      : PCBF_INF;
     S->pool_owner[slot] = i;
     S->written++;
@@ -86,7 +87,8 @@ static void se_begin(pcbf_se *S, void (*eval_next)(void *), void (*eval_cut)(voi
     eval_next(ctx);
     eval_cut(ctx);
     for (i = 0; i < cf->ns; i++)
-        if (S->sticky[i] && S->D[i] > -PCBF_INF && S->D[i] < PCBF_INF) se_write(S, i, S->D[i]);
+        if (S->sticky[i] && S->D[i] > -PCBF_INF && S->D[i] < PCBF_INF)
+            se_write(S, i, S->D[i]);
 }
 
 /* SampleExact.tighten: cut every checked row whose D misses by more than eps. */

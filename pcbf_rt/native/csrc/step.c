@@ -345,7 +345,7 @@ static int read_cfg(pcbf_state *st, const int *cfg) {
     c->npool = cfg[18]; c->nlmi = cfg[19]; c->lmi_c = cfg[20]; c->lmi_rows = cfg[21];
     c->lmi_rmax = cfg[22]; c->lmi_nref_max = cfg[23]; c->nbig = cfg[24]; c->big_rmax = cfg[25];
     c->np = cfg[26]; c->off_x = cfg[27]; c->off_uref = cfg[28]; c->off_w = cfg[29];
-    n = c->nchecked + 5 * c->nlmi + 3 * c->nbig;
+    n = c->nchecked + 5 * c->nlmi + 3 * c->nbig + c->ns;
     st->cfg_mem = m = (int *)calloc((size_t)(n > 0 ? n : 1), sizeof(int));
     if (!m) return -1;
     memcpy(m, cfg + PCBF_CFG_HEADER, (size_t)n * sizeof(int));
@@ -357,7 +357,8 @@ static int read_cfg(pcbf_state *st, const int *cfg) {
     c->lmi_pred = m; m += c->nlmi;
     c->big_g = m; m += c->nbig;
     c->big_r = m; m += c->nbig;
-    c->big_off = m;
+    c->big_off = m; m += c->nbig;
+    c->affine = m;
     return 0;
 }
 
