@@ -141,12 +141,14 @@ def test_the_guard_switch_and_an_injected_clock_reach_the_native_step() -> None:
     ({"backend": "osqp"}, "backend osqp (the native engine drives DAQP)"),
     ({"engine": "python"}, "engine='python'"),
 ])
-def test_the_engine_says_why_it_runs_python(kwargs: dict, why: str) -> None:
+def test_the_engine_says_why_it_runs_python(kwargs: dict, why: str, monkeypatch) -> None:
+    monkeypatch.delenv("PCBF_RT_ENGINE", raising=False)  # the default, not the CI's override
     flt = SafetyFilter(UNICYCLE["model"](), dt=0.01, **kwargs)
     assert flt.engine.startswith("python: ") and why in flt.engine
 
 
-def test_a_model_of_callables_runs_python_and_native_is_refused_for_it() -> None:
+def test_a_model_of_callables_runs_python_and_native_is_refused_for_it(monkeypatch) -> None:
+    monkeypatch.delenv("PCBF_RT_ENGINE", raising=False)
     problem = _callable_leash()
     assert "plain Python callables" in SafetyFilter(problem, dt=0.01).engine
     with pytest.raises(ProblemError, match="engine 'native' cannot run this filter: the model "
@@ -181,6 +183,7 @@ def test_an_unknown_daqp_interface_runs_python_with_a_warning(monkeypatch) -> No
     from pcbf_rt.backends import daqp_c
 
     monkeypatch.setattr(daqp_c, "_LIBS", None)
+    monkeypatch.delenv("PCBF_RT_ENGINE", raising=False)
     flt = SafetyFilter(UNICYCLE["model"](), dt=0.01)
     assert flt.engine.startswith("python: DAQP") and "C interface is not one the engine knows" \
         in flt.engine
