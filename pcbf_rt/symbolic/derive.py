@@ -32,6 +32,7 @@ import casadi as ca
 from pcbf_rt.errors import ProblemError
 from pcbf_rt.evaluation import RowSpec
 from pcbf_rt.symbolic.checks import affine_dynamics, check_dependence, coefficients
+from pcbf_rt.symbolic.degree import relative_degree
 from pcbf_rt.symbolic.measured import rate_term, worst_next
 from pcbf_rt.symbolic.model import Model, Row
 
@@ -267,46 +268,6 @@ def derive(model: Model, W: ca.DM) -> Derived:
     cut_fn = ca.Function(f"{model.name}_cut", [inp], [ca.densify(resolve(cut.T))])
     return Derived(tuple(specs), tuple(sizes), tuple(depends), inp.numel(), rows_fn, next_fn,
                    cut_fn, tuple(degrees))
-
-
-MAX_DEGREE = 6
-"""Relative degrees searched by ``relative_degree="auto"``."""
-
-
-def relative_degree(model: Model, p: Any, h: SX, f: SX, g: SX) -> int:
-    """The relative degree of piece ``p`` (h) with respect to u, checked against its setting.
-
-    r is the smallest j with L_g L_f^{j−1} h not identically zero, where the time
-    derivatives include ∂/∂t (the chain's α terms do not change it: their L_g vanishes with
-    the previous level's). An unset r is 1 unchecked: the paper's condition on ḣ, where
-    k̇ enters through ∂h/∂k even when u does not.
-
-    Raises:
-        ProblemError: If the piece's ``relative_degree`` is not r, or no r ≤ MAX_DEGREE
-            exists for ``"auto"``.
-    """
-    want = p.relative_degree
-    if want is None:
-        # the paper's condition on ḣ: k̇ enters through ∂h/∂k, so u need not appear
-        return 1
-    phi, found = h, None
-    for j in range(1, MAX_DEGREE + 1):
-        lg = ca.mtimes(ca.jacobian(phi, model.x), g)
-        if not all(SX(lg[0, i]).is_zero() for i in range(lg.size2())):
-            found = j
-            break
-        phi = ca.mtimes(ca.jacobian(phi, model.x), f) + ca.jacobian(phi, model.t)
-    if want == "auto":
-        if found is None:
-            raise ProblemError(f"barrier piece {p.name!r}: u does not appear in its first "
-                               f"{MAX_DEGREE} time derivatives (no relative degree)")
-        return found
-    if found != want:
-        says = (f"u first appears in derivative {found}" if found is not None else
-                f"u does not appear in its first {MAX_DEGREE} time derivatives")
-        raise ProblemError(f"barrier piece {p.name!r}: relative_degree = {want}, but {says} "
-                           f"(L_g L_f^{{r−1}} h ≠ 0 defines r)")
-    return want
 
 
 def _joined(spec: RowSpec, cut: SX, i: int) -> RowSpec:
