@@ -11,7 +11,8 @@ itself contains no code. Validation happens before anything runs and raises
 value and what is allowed. Besides types and keys it rejects: dimensions that do not match
 the model, ``dt`` not in (0, horizon] or with γ·dt > 1 for a gain of the model, more steps
 than ``scenario.max_steps``, what the model itself rejects (a leader that moves backwards),
-and a start outside the safe set (h < 0, some ρ < 0, or λ_min of an LMI < 0 at t = 0). The
+a start outside the safe set (h < 0, some ρ < 0, or λ_min of an LMI < 0 at t = 0), and a
+start where a piece's declared relative degree r does not hold (L_g L_f^{r−1} h = 0). The
 keys are declared in :mod:`pcbf_rt.config_schema` and each model's tables.
 """
 
@@ -38,6 +39,8 @@ from pcbf_rt.models.registry import ModelSpec
 from pcbf_rt.schema import Table, fail, render
 from pcbf_rt.signals import RateOf, Signal, from_config
 from pcbf_rt.stepper import Trajectory, simulate
+from pcbf_rt.symbolic import Model
+from pcbf_rt.symbolic.degree import check_start
 
 __all__ = ["Scenario", "load", "parse", "reference_rows"]
 
@@ -302,7 +305,11 @@ def _lookup(raw: Mapping[str, Any], path: str) -> Any:
 
 
 def _check_start(scenario: Scenario) -> None:
-    """Reject a start outside the safe set: h < 0, ρ_i < 0 or λ_min(R) < 0 at t = 0."""
+    """Reject a start outside the safe set: h < 0, ρ_i < 0 or λ_min(R) < 0 at t = 0.
+
+    Also reject one where a piece's declared relative degree r does not hold (L_g L_f^{r−1} h
+    vanishes there, :func:`pcbf_rt.symbolic.degree.check_start`).
+    """
     try:
         flt = scenario.make_filter()
     except PcbfError as exc:
@@ -330,6 +337,12 @@ def _check_start(scenario: Scenario) -> None:
         raise fail("initial.k", list(k), f"start outside the safe set: min λ_min of the LMIs "
                                          f"({', '.join(L.lmi_names)}) at k0 = {margin:.4g} < 0; "
                                          f"allowed: every LMI R(k0, 0) ⪰ 0")
+    if isinstance(scenario.problem, Model):  # a declared relative degree holds at the start
+        try:
+            check_start(scenario.problem, x, k, 0.0, w)
+        except PcbfError as exc:
+            raise ConfigError(f"initial = {render({'x': list(x), 'k': list(k)})}: {exc}"
+                              ) from None
 
 
 def reference_rows() -> dict[str, list[tuple[str, str, str, str]]]:
