@@ -227,8 +227,9 @@ class SafetyFilter(NativeSteps):
         for i, j in self.layout.unit_pairs:  # rotations stay on SO(2) (symbolic/lie.py)
             if abs(arr[i] * arr[i] + arr[j] * arr[j] - 1.0) > 1e-9:
                 names = self.layout.param_names
-                raise InputError(argument, f"({names[i]}, {names[j]}) = ({arr[i]!r}, "
-                                           f"{arr[j]!r}) is not a unit vector (a rotation)")
+                raise InputError(argument, f"({names[i]}, {names[j]}) = ({float(arr[i])!r}, "
+                                           f"{float(arr[j])!r}) is not a unit vector "
+                                           "(a rotation)")
         return arr
 
     # ------------------------------------------------------------------- step
