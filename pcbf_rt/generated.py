@@ -240,9 +240,17 @@ def random_case(rng: np.random.Generator, backend: str = "daqp") -> GeneratedCas
     return replace(case, x0=x0, redraws=redraws)
 
 
-def run_case(case: GeneratedCase) -> GeneratedResult:
-    """Replay one case in closed loop (plant: the model's RK4 step) and check every sample."""
-    flt = SafetyFilter(build(case), backend=case.backend, dt=case.dt)
+def run_case(case: GeneratedCase, engine: str | None = None) -> GeneratedResult:
+    """Replay one case in closed loop (plant: the model's RK4 step) and check every sample.
+
+    Args:
+        case: The drawn case.
+        engine: The filter's engine (None: :class:`~pcbf_rt.SafetyFilter`'s default). Every
+            case is a new model, so the native engine compiles one C library per case;
+            both engines compute the same steps (the parity tests), and :func:`campaign`
+            defaults to the Python one.
+    """
+    flt = SafetyFilter(build(case), backend=case.backend, dt=case.dt, engine=engine)
     traj = simulate(flt, case.x0, case.horizon, reference(case))
     h, rho, clearance = true_values(case, traj)
     unsafe = (h < -SAFE_TOL) | (rho < -SAFE_TOL)
@@ -255,8 +263,9 @@ def run_case(case: GeneratedCase) -> GeneratedResult:
                            float(clearance.min()), dict(Counter(traj.status[:-1])))
 
 
-def campaign(runs: int, seed: int, backend: str = "daqp", workers: int = 1) -> dict[str, Any]:
-    """Run ``runs`` seeded cases in ``workers`` processes.
+def campaign(runs: int, seed: int, backend: str = "daqp", workers: int = 1,
+             engine: str = "python") -> dict[str, Any]:
+    """Run ``runs`` seeded cases in ``workers`` processes on ``engine``.
 
     The cases are drawn in order from one generator, so the result does not depend on
     ``workers``.
@@ -274,9 +283,9 @@ def campaign(runs: int, seed: int, backend: str = "daqp", workers: int = 1) -> d
     cases = [random_case(rng, backend) for _ in range(runs)]
     if workers > 1:
         with ProcessPoolExecutor(workers) as pool:
-            results = list(pool.map(run_case, cases, chunksize=8))
+            results = list(pool.map(run_case, cases, [engine] * runs, chunksize=8))
     else:
-        results = [run_case(case) for case in cases]
+        results = [run_case(case, engine) for case in cases]
     for i, (case, res) in enumerate(zip(cases, results, strict=True)):
         totals.update(samples=res.samples, unsafe_samples=res.unsafe_samples,
                       unsafe_optimal=res.unsafe_optimal,
@@ -291,7 +300,8 @@ def campaign(runs: int, seed: int, backend: str = "daqp", workers: int = 1) -> d
     for key in ("unsafe_optimal", "unsafe_after_optimal", "unsafe_feasible_runs",
                 "infeasible_runs", "unsafe_samples"):
         totals.setdefault(key, 0)
-    summary = {"runs": runs, "seed": seed, "backend": backend, **dict(totals),
+    summary = {"runs": runs, "seed": seed, "backend": backend, "engine": engine,
+               **dict(totals),
                "status_counts": dict(statuses), "safe_tol": SAFE_TOL,
                "wall_s": round(time.perf_counter() - t0, 1)}
     return {"summary": summary, "worst_h": worst, "unsafe_runs": unsafe_runs}
@@ -308,12 +318,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--backend", default="daqp")
     ap.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    ap.add_argument("--engine", default="python", choices=("python", "native"),
+                    help="filter engine (default python: every case is a new model)")
     ap.add_argument("--json", default=None, help="write the summary and unsafe runs here")
     args = ap.parse_args(argv)
     from pcbf_rt.bench.machine import describe
 
     machine = describe()
-    out = campaign(args.runs, args.seed, args.backend, args.workers)
+    out = campaign(args.runs, args.seed, args.backend, args.workers, args.engine)
     print(json.dumps(out["summary"]))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:

@@ -19,7 +19,7 @@ STEP_SIZES = (0.01, 0.001)
 
 @functools.cache
 def acc_run(scenario: str, backend: str, dt: float):
-    """Closed-loop replay of a published adaptive-cruise scenario (cached per session)."""
+    """Closed-loop replay of a published adaptive-cruise scenario (cached for the test run)."""
     sc = acc.SCENARIOS[scenario]
     flt = SafetyFilter(acc.make_model(sc.leader), backend=backend, dt=dt)
     traj = simulate(flt, sc.x0, sc.horizon, lambda t: 1.0)

@@ -21,7 +21,7 @@ from pcbf_rt.constraints.base import Layout
 from pcbf_rt.constraints.inputs import InputPolytope, InputRows
 from pcbf_rt.models import acc
 
-# 1e-5 is the agreement target for every backend. PIQP (interior point) stops short of
+# 1e-5 is the agreement every backend must reach. PIQP (interior point) stops short of
 # a bound that u_ref sits on exactly; with the duality-gap check its worst measured gap on
 # these replays is below 1e-6, so it meets the same target.
 AGREE = 1e-5

@@ -1,6 +1,6 @@
 """The adaptive-cruise example (paper §4.1) replayed with every backend at dt = 0.01 and 0.001.
 
-Targets from the core-runtime issue: zero infeasible/relaxed steps; p ≤ d, 0 ≤ v ≤ 4 and
+Required: zero infeasible/relaxed steps; p ≤ d, 0 ≤ v ≤ 4 and
 |u| ≤ 1 at every sample (to 1e-9); ρ_i ≥ 0 at every sample; h ≥ −1e-3 (dt = 0.01) and
 ≥ −1e-4 (dt = 0.001); and the end states of Fig. 3.
 """
@@ -16,8 +16,8 @@ from conftest import BACKENDS, STEP_SIZES, acc_run, leader_positions
 from pcbf_rt.jacobian import check_jacobians
 from pcbf_rt.models import acc
 
-LIMIT_TOL = 1e-9  # floating-point slack on the true safety limits (issue: "to 1e-9")
-H_TOL = {0.01: 1e-3, 0.001: 1e-4}  # the issue's discretisation allowance on h
+LIMIT_TOL = 1e-9  # floating-point slack on the true safety limits
+H_TOL = {0.01: 1e-3, 0.001: 1e-4}  # the allowed discretisation dip of h (O(dt²)·scale)
 
 
 @pytest.mark.parametrize("dt", STEP_SIZES)

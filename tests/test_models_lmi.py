@@ -240,7 +240,7 @@ def test_trajectory_reproduces_fig_4_and_5_qualitatively(dt: float) -> None:
 
 def test_plain_cuts_are_not_enough_and_refinement_fixes_it() -> None:
     """Without refinement (n_refine = 0) and μ = 0.001, the guard has to backtrack, h goes
-    far below zero and x1 leaves [−1, 1] — the failure the issue measured; the default
+    far below zero and x1 leaves [−1, 1]; the default
     refinement keeps every limit."""
     traj = simulate(SafetyFilter(lmi.make_model(mu=0.001, n_refine=0), "daqp", 0.01), lmi.X0,
                     lmi.HORIZON, lmi.reference().value)

@@ -3,7 +3,7 @@
 Every backend sets its solver up once from a :class:`~pcbf_rt.compiler.CompiledQP`, then each
 :meth:`Backend.solve` reads the QP's refreshed buffers, warm-starts from the previous solution
 and writes the result into ``Backend.z``. Solver quirks, status mapping and version shims live
-only in the backend's own module (style lesson 5). :meth:`Backend.solve` never raises: solver
+only in the backend's own module. :meth:`Backend.solve` never raises: solver
 exceptions and NaN solutions become :attr:`QpStatus.ERROR` with ``Backend.error`` set, and
 the warm start is dropped so the next solve starts cold.
 """
