@@ -15,10 +15,12 @@ and truncations E_j = (a_j·z − lo⁰_j) − D_j of its checked rows
 (:meth:`SampleExactFloor.one_step`), their gradients ∂D_j/∂z derived by hand at the same
 point (:meth:`SampleExactFloor.cut`) and its guard margin at k⁺ (:meth:`SampleExactFloor.guard`).
 The *cut* of row j at z is the condition linearised there, aimed past it by a fraction of the
-miss: the pool row ``a·z' ≥ a·z − D_j + ε + OVERSHOOT·max(−D_j, 0)``, a = ∂D_j/∂z(z), written
-round-robin (slot = cuts written this step mod n_pool); once row j has a cut, its own row is
-lifted (lower bound −∞) for the rest of the step, its cuts standing for it. The step is the
-library's rule (docs/design.md §5) with its constants:
+miss: the pool row ``a·z' ≥ a·z − D_j + ε + o_j·max(−D_j, 0)``, a = ∂D_j/∂z(z), with
+o_j = OVERSHOOT where D_j is not affine in z and o_j = 0 where it is (the cut is then exact, as
+the library's, which marks such rows ``RowSpec.affine``), written round-robin (slot = cuts
+written this step mod n_pool); once row j has a cut, its own row is lifted (lower bound −∞)
+for the rest of the step, its cuts standing for it. The step is the library's rule
+(docs/design.md §5) with its constants:
 
 1. fill the rows (which restores the lifted ones); empty the pool (the slots written at the
    last step back to 0, (−∞, ∞));
@@ -148,7 +150,8 @@ class SampleExactFloor:
     dt: float
 
     def __init__(self, k0: list[float], rows: list[int], H: FloatArray, q: FloatArray,
-                 A: FloatArray, lo: FloatArray, hi: FloatArray) -> None:
+                 A: FloatArray, lo: FloatArray, hi: FloatArray,
+                 affine: list[bool] | None = None) -> None:
         """Bind the buffers.
 
         Args:
@@ -160,8 +163,14 @@ class SampleExactFloor:
                 are the cut pool (zero, with bounds (−∞, ∞)).
             lo: Lower bounds, shape (n_rows,).
             hi: Upper bounds, shape (n_rows,).
+            affine: Per checked row, whether its D_j is affine in z (its cuts then aim at ε,
+                else OVERSHOOT past it); none by default.
         """
         self.k0, self.rows = list(k0), rows
+        self.affine = list(affine) if affine is not None else [False] * len(rows)
+        if len(self.affine) != len(rows):
+            raise ValueError("affine: one flag per checked row")
+        self._over = [0.0 if a else OVERSHOOT for a in self.affine]
         self.qp = WarmDaqp(H, q, A, lo, hi)
         self.lo = lo
         self._A = A
@@ -211,13 +220,13 @@ class SampleExactFloor:
     def _write(self, j: int, d: float, a: list[float], z: list[float]) -> None:
         """Put checked row j's cut at z (D_j(z) = d, gradient a) into the pool.
 
-        Row j itself is lifted (lower bound −∞) for the rest of the step: its cuts stand
-        for it.
+        It aims OVERSHOOT past the linearisation only if D_j is not affine in z. Row j itself
+        is lifted (lower bound −∞) for the rest of the step: its cuts stand for it.
         """
         self.lo[self.rows[j]] = -math.inf
         slot = self._written % self._n_pool
         row = self._pool0 + slot
-        lo = (sum(map(mul, a, z)) - d + EPS_D + OVERSHOOT * max(-d, 0.0) if d > -math.inf
+        lo = (sum(map(mul, a, z)) - d + EPS_D + self._over[j] * max(-d, 0.0) if d > -math.inf
               else math.inf)
         self._A[row] = a
         self.lo[row] = lo

@@ -64,7 +64,8 @@ class LeashFloor(SampleExactFloor):
         hi[0] = hi[1] = 1.0
         A[3, 2], A[4, 2], A[5, 3], A[6, 3] = 1.0, -1.0, 1.0, -1.0
         self.A, self.q = A, q
-        super().__init__([0.0, 0.0], [2], H, q, A, lo, hi)
+        # the barrier's D is not affine in z (φ is quadratic in x̂⁺ = x + dt·u): cuts overshoot
+        super().__init__([0.0, 0.0], [2], H, q, A, lo, hi, affine=[False])
 
     def fill(self, x: FloatArray, u_ref: FloatArray, t: float, w: FloatArray | None) -> None:
         """Barrier row, rail rows and q."""
@@ -162,7 +163,8 @@ class UnicycleFloor(SampleExactFloor):
         A[0, 0] = A[1, 1] = 1.0
         lo[0], hi[0], lo[1], hi[1] = -1.0, 1.0, -3.0, 3.0
         self.A, self.q = A, q
-        super().__init__([0.8, 0.0], [2, 3], H, q, A, lo, hi)
+        # neither D is affine in z (the RK4 step of the heading; ρ quadratic in k⁺)
+        super().__init__([0.8, 0.0], [2, 3], H, q, A, lo, hi, affine=[False, False])
 
     def _rho(self, kx: float, ky: float, t: float) -> float:
         fx, fy = kx - 0.8 * math.cos(0.4 * t), ky - 0.8 * math.sin(0.4 * t)
