@@ -2,7 +2,7 @@
 
     python benchmarks/bench.py [--scenario NAME ...] [--method NAME ...] [--repeat N]
         [--quick] [--pin CPU] [--gc on|off] [--json PATH] [--markdown PATH] [--out DIR]
-        [--alloc] [--scaling]
+        [--all | --alloc --scaling --compile]
 
 The harness lives in ``pcbf_rt.bench`` (importable from the installed package); see
 docs/benchmarks.md for the options, the JSON schema and how to read the results.

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from pcbf_rt.bench import measure, methods, scenarios, stats
+from pcbf_rt.filter import SafetyFilter
 
 ROOT = Path(__file__).resolve().parents[1]
 FIELDS = {"scenario": str, "method": str, "n": int, "p50_us": float, "p90_us": float,
@@ -43,7 +44,7 @@ def _check_document(doc: dict, expected: set[tuple[str, str]]) -> None:
         assert r["p50_us"] <= r["p90_us"] <= r["p99_us"] <= r["p999_us"] <= r["max_us"]
         assert 0.0 <= r["miss_1khz"] <= r["miss_10khz"] <= 1.0
         assert r["failures"] == 0
-    assert doc["targets"] and all(t["limit"] > 0 for t in doc["targets"])
+    assert doc["targets"] and all(t["limit"] >= 0 for t in doc["targets"])
     assert isinstance(doc["code"]["consistent"], bool) and doc["code"]["source_digests"]
 
 
@@ -61,24 +62,39 @@ def test_cli_tiny_run_writes_json_and_markdown(tmp_path: Path) -> None:
     js, md = tmp_path / "r.json", tmp_path / "r.md"
     run = _run([sys.executable, "-m", "pcbf_rt", "bench", "--quick", "--scenario",
                 "acc_sudden_stop", "lmi_double_integrator", "leash", "--method", "pcbf_rt:daqp",
-                "floor:daqp", "qpsolvers:daqp", "--alloc", "--alloc-calls", "1500", "--json",
-                str(js), "--markdown", str(md)], tmp_path)
+                "pcbf_rt:native", "floor:daqp", "qpsolvers:daqp", "--alloc", "--alloc-calls",
+                "1500", "--compile", "--json", str(js), "--markdown", str(md)], tmp_path)
     expected = {(sc, m) for sc in ("acc_sudden_stop", "lmi_double_integrator")
-                for m in ("pcbf_rt:daqp", "floor:daqp", "qpsolvers:daqp")}
-    expected |= {("leash", "pcbf_rt:daqp"), ("leash", "floor:daqp")}
+                for m in ("pcbf_rt:daqp", "pcbf_rt:native", "floor:daqp", "qpsolvers:daqp")}
+    expected |= {("leash", m) for m in ("pcbf_rt:daqp", "pcbf_rt:native", "floor:daqp")}
     doc = json.loads(js.read_text())
     _check_document(doc, expected)
     assert doc["config"]["quick"] is True
-    assert {a["scenario"] for a in doc["alloc"]} == {"acc_sinusoid_ramp_leader",
-                                                     "lmi_double_integrator"}
+    assert {(a["scenario"], a["method"]) for a in doc["alloc"]} == {
+        (sc, m) for sc in ("acc_sinusoid_ramp_leader", "lmi_double_integrator")
+        for m in ("pcbf_rt:native", "pcbf_rt:daqp")}
     for a in doc["alloc"]:
         assert a["calls"] == 1500 and isinstance(a["growth_bytes"], int)
+    # the native method's C-timed step, DAQP alone and the gap table per scenario
+    native = [r for r in doc["results"] if r["method"] == "pcbf_rt:native"]
+    assert all(0 < r["c_step_p50_us"] <= r["c_step_p99_us"] for r in native)
+    assert all(r["max_abs_du_ref"] == 0.0 for r in native)
+    assert {d["scenario"] for d in doc["daqp_alone"]} == {r["scenario"] for r in native}
+    assert all(d["max_abs_dz"] == 0.0 and d["p50_us"] > 0 for d in doc["daqp_alone"])
+    assert {g["scenario"] for g in doc["gap"]} == {r["scenario"] for r in native}
+    kinds = {t["target"] for t in doc["targets"]}
+    assert {"native_vs_floor", "tail", "compile_first", "compile_cached", "alloc_growth"} <= kinds
+    comp = doc["compile"]
+    assert comp["runtime_compiled"] is True and comp["cache_entries_at_start"] == 0
+    assert [(m["first_compiled"], m["cached_compiled"]) for m in comp["models"]] == \
+        [(True, False)]
     text = md.read_text()
     _check_markdown(text, expected)
     assert "truncated to 300 steps" in text and "at least 0 calls" not in text
+    assert "## Compile time of the native engine" in text and "DAQP alone" in text
     # stdout: a short table (a line per scenario and per method, the files written)
     lines = run.stdout.strip().splitlines()
-    assert len(lines) <= 3 + len(expected) + 2, run.stdout
+    assert len(lines) <= 3 + len(expected) + 3, run.stdout
     assert "p50/floor" in run.stdout and "| method |" not in run.stdout
 
 
@@ -100,6 +116,9 @@ def test_script_tiny_run_writes_results_folder_with_scaling(tmp_path: Path) -> N
                           ("acc_stopped_leader", "floor:daqp")})
     axes = {r["axis"] for r in doc["scaling"]}
     assert axes == {"pieces", "params", "lmi"}
+    assert {r["backend"] for r in doc["scaling"]} == {"native", "daqp", "proxsuite", "piqp",
+                                                       "osqp"}
+    assert set(doc["marginal"]["per_backend"]) >= {"native", "daqp"}
     assert set(doc["crossover"]["p50_us"]) == axes
     assert "## Scaling" in (out / f"{stem}.md").read_text()
     assert "scaling:" in run.stdout and "## Scaling" not in run.stdout
@@ -119,11 +138,20 @@ def test_bad_names_are_usage_errors(tmp_path: Path) -> None:
     assert out.returncode == 2 and "allowed:" in out.stderr
 
 
-def _replay(name: str, sc: scenarios.BenchScenario) -> np.ndarray:
+def _replay(name: str, sc: scenarios.BenchScenario, inner: np.ndarray | None = None
+            ) -> np.ndarray:
     m = methods.make(name, sc)
     lat, u = np.zeros(sc.steps, dtype=np.int64), np.zeros((sc.steps, sc.n_u))
-    assert measure.replay(m, sc, sc.references(), sc.steps, lat, u, sc.inputs()) == (0, 0)
+    assert measure.replay(m, sc, sc.references(), sc.steps, lat, u, sc.inputs(), inner) \
+        == (0, 0)
     return u
+
+
+AGREE_STEPS = {"lmi_two_tone": 375}
+"""Replays whose closed loop amplifies rounding: the floor's u agree to 1e-9 over these first
+steps (measured ≤ 1.5e-14), then the loop grows the rounding difference about 2.5-fold per
+step for some 20 steps (u_ref far outside |u| ≤ 1 drives the LMI's refinement along a
+boundary); both stay within 1e-3 of each other (measured 2.6e-4) to the end."""
 
 
 @pytest.mark.parametrize(("name", "variant"), [*((n, "") for n in scenarios.SCENARIO_NAMES),
@@ -134,12 +162,119 @@ def test_floor_solves_the_same_qp_as_the_library(name: str, variant: str) -> Non
     refinement) give the same u at every step of a whole replay, 1e-9 (measured: 0 on the
     adaptive cruise, ≤ 1.1e-13 on the LMI example, ≤ 5e-14 on the others: the same QPs,
     rounding of rows computed in a different order); the LMI variants are different algorithms
-    (their u differ from the default's by more than 1e-9 somewhere)."""
+    (their u differ from the default's by more than 1e-9 somewhere). pcbf_rt:native gives the
+    Python engine's u bit for bit, so it agrees with the floor to the same 1e-9, and it reports
+    its step's own time from C. Where the closed loop amplifies rounding, the 1e-9 holds over
+    the first :data:`AGREE_STEPS` steps."""
     sc = scenarios.all_scenarios()[name]
     lib, floor = _replay(f"pcbf_rt:daqp{variant}", sc), _replay(f"floor:daqp{variant}", sc)
-    assert np.max(np.abs(lib - floor)) <= 1e-9
+    agree = AGREE_STEPS.get(name, sc.steps)
+    assert np.max(np.abs(lib[:agree] - floor[:agree])) <= 1e-9
+    assert np.max(np.abs(lib - floor)) <= (1e-9 if agree == sc.steps else 1e-3)
     if variant:
         assert np.max(np.abs(_replay("pcbf_rt:daqp", sc) - lib)) > 1e-9
+    inner = np.zeros((sc.steps, 2))
+    native = _replay(f"pcbf_rt:native{variant}", sc, inner)
+    assert np.array_equal(native, lib)  # so native agrees with the floor as lib does
+    assert np.all(inner[:, 0] > 0) and np.all(inner[:, 1] > 0)  # C step, its solve loop [ns]
+
+
+@pytest.mark.parametrize("name", ["leash", "unicycle"])
+def test_floor_cuts_overshoot_exactly_where_the_library_does(name: str) -> None:
+    """A floor's checked rows are affine in z exactly where the library's RowSpec says so."""
+    from pcbf_rt.bench.hand_base import SampleExactFloor
+
+    sc = scenarios.all_scenarios()[name]
+    floor = methods.make("floor:daqp", sc).step
+    assert isinstance(floor, SampleExactFloor)
+    flt = methods.library_filter(sc, "daqp", "python")
+    assert floor.affine == [r.affine for r in flt.layout.rows if r.checked]
+
+
+def test_a_cut_of_an_affine_row_aims_at_eps_and_others_past_it() -> None:
+    """lo of the cut = a·z − D + ε, plus OVERSHOOT·max(−D, 0) only where D is not affine."""
+    from pcbf_rt.bench.hand_base import EPS_D, SampleExactFloor, pool_size
+    from pcbf_rt.sampled import OVERSHOOT
+
+    for affine, extra in ((True, 0.0), (False, OVERSHOOT * 2.0)):
+        n = 1 + pool_size(1)
+        A, lo, hi = np.zeros((n, 2)), np.full(n, -np.inf), np.full(n, np.inf)
+        A[0, 0], lo[0] = 1.0, -1.0
+        floor = SampleExactFloor([], [0], np.eye(2), np.zeros(2), A, lo, hi, affine=[affine])
+        floor._write(0, -2.0, [1.0, 3.0], [0.5, 0.5])
+        assert lo[1] == pytest.approx(2.0 + 2.0 + EPS_D + extra, abs=1e-15)
+        assert list(A[1]) == [1.0, 3.0] and lo[0] == -np.inf
+    with pytest.raises(ValueError, match="one flag per checked row"):
+        SampleExactFloor([], [0], np.eye(2), np.zeros(2), A, lo, hi, affine=[True, False])
+
+
+def test_daqp_alone_replays_the_native_engines_qps() -> None:
+    """The recorded QPs are the native engine's (same u), and the timed re-solves reproduce
+    every recorded solution exactly (a warm sequence repeated in the same order)."""
+    from pcbf_rt.bench import daqp_alone
+
+    sc = scenarios.all_scenarios()["unicycle"]
+    steps = 400
+    m = methods.make("pcbf_rt:native", sc)
+    lat, u = np.zeros(steps, dtype=np.int64), np.zeros((steps, sc.n_u))
+    measure.replay(m, sc, None, steps, lat, u)
+    rec = daqp_alone.measure_scenario(sc, None, None, steps, u, 0, 0.0)
+    assert rec["max_abs_du_native"] == 0.0 and rec["max_abs_dz"] == 0.0
+    assert rec["solves"] >= steps and rec["passes"] == 1
+    assert len(rec["per_step_ns"]) == steps and min(rec["per_step_ns"]) > 0
+    assert len(rec["per_solve_ns"]) == rec["solves"]
+
+
+def test_targets_are_ratios_with_met_and_missed_by() -> None:
+    from pcbf_rt.bench import targets
+
+    def rec(method: str, p50: float, p99: float, per: list[float]) -> dict:
+        return {"scenario": "s", "method": method, "p50_us": p50, "p99_us": p99,
+                "p50_us_per_repeat": per, "p99_us_per_repeat": [p99] * len(per)}
+
+    doc = {"results": [rec("pcbf_rt:native", 2.0, 8.0, [2.0, 2.5]),
+                       rec("floor:daqp", 10.0, 20.0, [10.0, 10.0]),
+                       rec("cvxpy:OSQP", 600.0, 900.0, [600.0, 600.0])],
+           "marginal": {"per_backend": {"native": {"average": 0.5, "sizes": [1, 256],
+                                                   "largest": 256}}},
+           "compile": {"models": [{"model": "m", "first_constructor_s": 1.5,
+                                   "first_native_s": 1.0, "cached_constructor_s": None,
+                                   "cached_native_s": None, "error": "cc timed out"}]}}
+    by = {(t["target"], t["scenario"]): t for t in targets.evaluate(doc)}
+    floor = by[("native_vs_floor", "s")]
+    assert floor["met"] and floor["value"] == pytest.approx(0.2)
+    assert floor["per_repeat"] == pytest.approx([0.2, 0.25]) and floor["margin_factor"] == 2.0
+    cvx = by[("cvxpy_vs_native", "s")]
+    assert not cvx["met"] and cvx["missed_by_factor"] == pytest.approx(400 / 300)
+    assert not by[("tail", "s")]["met"] and by[("tail", "s")]["value"] == 4.0
+    assert by[("marginal_per_piece", "synthetic pieces")]["missed_by_factor"] == 2.5
+    assert by[("compile_first", "m")]["met"] and by[("compile_cached", "m")]["met"] is None
+
+
+def test_marginal_cost_per_piece_is_the_p50_growth_per_piece() -> None:
+    from pcbf_rt.bench import scaling
+
+    recs = [{"axis": "pieces", "size": n, "backend": "native", "p50_us": 10.0 + 0.1 * n,
+             "c_step_p50_us": 2.0 + 0.05 * n} for n in (1, 16, 256)]
+    m = scaling.marginal(recs)["per_backend"]["native"]
+    assert m["average"] == pytest.approx(0.1) and m["fit"] == pytest.approx(0.1)
+    assert m["last"] == pytest.approx(0.1) and m["c_step_average"] == pytest.approx(0.05)
+    assert m["largest"] == 256
+
+
+def test_fixed_rate_loop_writes_its_results(tmp_path: Path) -> None:
+    """A short run of benchmarks/fixed_rate.py (no load process): both engines, the files."""
+    _run([sys.executable, str(ROOT / "benchmarks" / "fixed_rate.py"), "--seconds", "0.2",
+          "--chunk", "0.1", "--loops", "acc", "--no-load", "--cpu", "0", "--out",
+          str(tmp_path)], tmp_path)
+    (js,) = tmp_path.glob("*-fixed-rate.json")  # <date>-<machine>-fixed-rate
+    doc = json.loads(js.read_text())
+    assert {r["engine"] for r in doc["records"]} == {"native", "python"}
+    for r in doc["records"]:
+        assert r["slots"] >= 200 and r["calls"] + r["overruns"] == r["slots"]
+        assert 0 <= r["deadline_misses"] <= r["calls"] and r["call_p50_us"] > 0
+    assert doc["machine"]["cores"] >= 1 and doc["machine"]["versions"]["daqp"]
+    assert "| acc_sinusoid_ramp_leader | native |" in js.with_suffix(".md").read_text()
 
 
 def test_sample_exact_rounds_are_exercised_and_mirrored() -> None:
@@ -186,8 +321,9 @@ def test_the_unicycle_scenario_is_the_example() -> None:
     for t in (0.0, 3.3, 12.5):
         assert np.array_equal(sc.u_ref(t, x), ns["goal_reference"](t, x))
     ours = methods.make("pcbf_rt:daqp", sc).filter
-    theirs = methods._library("pcbf_rt:daqp", type(ours)(ns["model"](), dt=sc.dt)).filter
-    assert ours is not None and theirs is not None
+    assert ours is not None
+    theirs = methods._library("pcbf_rt:daqp", SafetyFilter(ns["model"](), dt=sc.dt)).filter
+    assert theirs is not None
     for i in range(300):
         t = i * sc.dt
         u1, u2 = ours(x, sc.u_ref(t, x), t), theirs(x, sc.u_ref(t, x), t)
@@ -251,6 +387,21 @@ def test_a_method_that_cannot_run_is_reported_not_timed(monkeypatch: pytest.Monk
     assert all("cbfpy" not in ms for per in groups.values() for ms in per.values())
     with pytest.raises(runner.BenchError, match="cannot run here"):
         runner.validate(runner.Settings(scenarios=["cbfpy_point_robot"], methods=["cbfpy"]))
+    monkeypatch.setattr(methods, "native_missing", lambda: "no C compiler")
+    _, skipped = runner.validate(runner.Settings(scenarios=["leash"]))
+    assert {"scenario": "leash", "method": "pcbf_rt:native", "reason": "no C compiler"} \
+        in skipped
+
+
+def test_every_method_of_the_point_robot_runs_in_cbfpys_process() -> None:
+    """So that cbfpy / native is a ratio measured in one process."""
+    from pcbf_rt.bench import runner
+    from pcbf_rt.bench.hand_point_robot import CBFPY_ENV
+
+    groups, _ = runner.validate(runner.Settings(scenarios=["cbfpy_point_robot", "leash"]))
+    per_env = {key: set(per) for key, per in groups.items()}
+    assert per_env == {json.dumps(CBFPY_ENV, sort_keys=True): {"cbfpy_point_robot"},
+                       json.dumps({}): {"leash"}}
 
 
 def test_summarize_percentiles_and_misses() -> None:

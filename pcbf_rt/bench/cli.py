@@ -18,24 +18,32 @@ from typing import IO, Any
 import numpy as np
 
 NOTES = [
-    "- `pcbf_rt:<backend>` times `flt(x, u_ref, t)` of a compiled `SafetyFilter` (input "
-    "checks, one CasADi evaluation of the rows, solve, sample-exact rounds, answer "
-    "verification, guard, StepRecord). `floor:daqp` is the same QP hand-written for this one "
-    "problem (`pcbf_rt/bench/hand_acc.py`, `hand_lmi.py`, `hand_examples.py`, "
-    "`hand_point_robot.py`): the same rows, warm `daqp.Model`, the same sample-exact margins, "
-    "guard and k-update, no checks or records. `qpsolvers:*` use the hand-written rows with "
-    "`qpsolvers.solve_qp` set up from scratch every call (tolerances as pcbf_rt's qpsolvers "
-    "backend maps eps = 1e-9). `cvxpy:*` re-solve a parametrised (DPP) problem with "
-    "`warm_start=True` and cvxpy's default solver settings: for the adaptive cruise the QP "
-    "(rows at −∞ get the stand-in −1e6), for the LMI example the three LMIs as exact PSD "
-    "constraints. `sdp:*` is the library's exact-SDP reference filter "
+    "- `pcbf_rt:native` times `flt(x, u_ref, t)` of a `SafetyFilter(..., engine=\"native\")`: "
+    "the argument checks in Python, then the whole step (evaluation of the rows, DAQP's "
+    "solves, sample-exact and LMI rounds, verification, guard, margin carry) as one C call, "
+    "then the record. `pcbf_rt:<backend>` is the same call on the Python engine "
+    "(`engine=\"python\"`). `floor:daqp` is the same QP hand-written for this one problem "
+    "(`pcbf_rt/bench/hand_acc.py`, `hand_lmi.py`, `hand_examples.py`, `hand_point_robot.py`): "
+    "the same rows, warm `daqp.Model`, the same sample-exact margins, guard and k-update, no "
+    "checks or records: the best a user can write in Python. `qpsolvers:*` use the "
+    "hand-written rows with `qpsolvers.solve_qp` set up from scratch every call (tolerances "
+    "as pcbf_rt's qpsolvers backend maps eps = 1e-9). `cvxpy:*` re-solve a parametrised (DPP) "
+    "problem with `warm_start=True` and cvxpy's default solver settings: for the adaptive "
+    "cruise the QP (rows at −∞ get the stand-in −1e6), for the LMI example the three LMIs as "
+    "exact PSD constraints. `sdp:*` is the library's exact-SDP reference filter "
     "(`pcbf_rt.sdp.exact_filter`).",
+    "- *C step* is the native step's own time, measured inside C around the whole step "
+    "(`OUT_STEP_NS`); *DAQP alone* re-solves the QPs of the scenario's replay, recorded solve "
+    "by solve, on a private DAQP workspace in the same order and times each update + solve "
+    "inside C (`pcbf_rt/bench/daqp_alone.py`); `max_abs_dz` in the JSON shows the re-solves "
+    "repeat the recorded solutions.",
     "- `cbfpy` (cbfpy_point_robot) times cbfpy's jitted `CBF.safety_filter(z, u_ref, z_obs)` "
     "and the conversion of its answer to NumPy, on the demo's configuration with "
-    "`relax_qp=False` (the hard CBF-QP pcbf_rt solves) and `solver_tol=1e-9`, in its own "
-    "process with the environment cbfpy's demos set (64-bit JAX on CPU, single-threaded "
-    "Eigen and BLAS). The pcbf_rt model pins its one parameter (k̇ = 0) and declares the "
-    "barrier rows without sample-exact margins, so both solve the same QP.",
+    "`relax_qp=False` (the hard CBF-QP pcbf_rt solves) and `solver_tol=1e-9`. Every method of "
+    "this scenario runs in one process with the environment cbfpy's demos set (64-bit JAX on "
+    "CPU, single-threaded Eigen and BLAS), so its ratios are measured side by side. The "
+    "pcbf_rt model pins its one parameter (k̇ = 0) and declares the barrier rows without "
+    "sample-exact margins, so both solve the same QP.",
     "- OSQP and `OSQP_ALGEBRA_BACKEND`: without it, every `osqp.OSQP()` (which "
     "`qpsolvers.solve_qp` and cvxpy create per call) first tries to import the CUDA and MKL "
     "algebra builds and fails. A user does not set it, so `qpsolvers:osqp` and "
@@ -82,12 +90,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(default 4)")
     p.add_argument("--warmup", type=int, default=200, metavar="STEPS",
                    help="untimed warm-up steps per method (default 200)")
+    p.add_argument("--all", action="store_true",
+                   help="everything the targets need: --alloc, --scaling and --compile too")
     p.add_argument("--alloc", action="store_true",
-                   help="also run the tracemalloc check over --alloc-calls calls")
-    p.add_argument("--alloc-calls", type=int, default=100_000, metavar="N",
-                   help="calls of the allocation check (default 100000; 10000 with --quick)")
+                   help="also run the tracemalloc check over --alloc-calls calls per engine")
+    p.add_argument("--alloc-calls", type=int, default=1_000_000, metavar="N",
+                   help="calls of the allocation check per filter (default 1000000; 10000 "
+                        "with --quick)")
     p.add_argument("--scaling", action="store_true",
-                   help="also run the scaling benchmark (dense backends against OSQP)")
+                   help="also run the scaling benchmark (engines and dense backends against "
+                        "OSQP)")
+    p.add_argument("--compile", action="store_true",
+                   help="also measure the native engine's compile time (an empty cache, then "
+                        "a cached one)")
     p.add_argument("--extended", action="store_true",
                    help="scaling: add the sizes past the default ranges")
     p.add_argument("--json", metavar="PATH",
@@ -128,10 +143,11 @@ def run_from_args(args: argparse.Namespace, out: IO[str], err: IO[str],
                   argv: Sequence[str]) -> int:
     """Run the harness for parsed ``args``; returns the exit code (0 ok, 2 bad request).
 
-    Prints a short table (per scenario: each method's p50, p99 and p50 over the floor's) and
-    the paths written to ``out``; the full report goes to the Markdown and JSON files.
+    Prints a short table (per scenario: each method's p50, p99 and p50 over the floor's; one
+    line of targets met and missed) and the paths written to ``out``; the full report goes to
+    the Markdown and JSON files.
     """
-    from pcbf_rt.bench import machine, report
+    from pcbf_rt.bench import figures, machine, report
     from pcbf_rt.bench.runner import BenchError, Settings, run
     from pcbf_rt.bench.scenarios import SCENARIO_NAMES
 
@@ -147,7 +163,10 @@ def run_from_args(args: argparse.Namespace, out: IO[str], err: IO[str],
                  repeat=args.repeat, quick=args.quick, pin=args.pin, gc=args.gc == "on",
                  alloc=args.alloc, alloc_calls=args.alloc_calls, scaling=args.scaling,
                  extended=args.extended, min_calls=args.calls, budget=args.budget,
-                 warmup=args.warmup, library=args.library, argv=list(argv))
+                 warmup=args.warmup, library=args.library, argv=list(argv),
+                 compile=args.compile)
+    if args.all:
+        s.apply_all()
     wants_plot = args.plot is not None or args.out is not None
     if wants_plot:
         import importlib.util
@@ -179,11 +198,11 @@ def run_from_args(args: argparse.Namespace, out: IO[str], err: IO[str],
     for path in paths.values():
         path.parent.mkdir(parents=True, exist_ok=True)
     if "plot" in paths:
-        report.ecdf_figure(doc, paths["plot"], raw)
+        figures.ecdf_figure(doc, paths["plot"], raw)
         if doc.get("scaling"):
             base = str(paths["plot"]).removesuffix(".png").removesuffix("-latency")
             paths["scaling_plot"] = Path(f"{base}-scaling.png")
-            report.scaling_figure(doc, paths["scaling_plot"])
+            figures.scaling_figure(doc, paths["scaling_plot"])
     text = report.markdown(_clean(doc))
     if "json" in paths:
         paths["json"].write_text(json.dumps(_clean(doc), indent=1) + "\n")

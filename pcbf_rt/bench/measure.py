@@ -13,7 +13,12 @@ scenario the worker
    timed with ``time.perf_counter_ns``; ``gc.collect()`` runs before each replay, and with
    ``gc: false`` the collector is off during the replays;
 4. then, untimed, for the LMI scenario: max |u − u_SDP| on the same states (an exact
-   Clarabel SDP solved on each step's own data after the call).
+   Clarabel SDP solved on each step's own data after the call);
+5. where ``pcbf_rt:native`` ran: DAQP alone on the replay's QPs
+   (:mod:`pcbf_rt.bench.daqp_alone`).
+
+A native call's step is also timed inside C (``OUT_STEP_NS``, and its solve loop
+``OUT_SOLVE_TIME``), read after the timed call.
 
 A feedback reference u_ref(t, x) and the plant step are computed between the timed calls.
 """
@@ -31,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from pcbf_rt.bench.machine import load_average, source_digest
-from pcbf_rt.bench.methods import Method, make
+from pcbf_rt.bench.methods import NATIVE, Method, make, native_indices
 from pcbf_rt.bench.scenarios import BenchScenario, all_scenarios
 from pcbf_rt.constraints.base import FloatArray
 
@@ -51,8 +56,8 @@ def timer_overhead_ns(samples: int = 20_000) -> float:
 
 
 def replay(method: Method, sc: BenchScenario, refs: list[FloatArray] | None, steps: int,
-           lat: np.ndarray, us: np.ndarray, ws: list[FloatArray] | None = None
-           ) -> tuple[int, int]:
+           lat: np.ndarray, us: np.ndarray, ws: list[FloatArray] | None = None,
+           inner: np.ndarray | None = None) -> tuple[int, int]:
     """One closed-loop replay from the scenario's x0, timing every ``method.step`` call.
 
     Args:
@@ -63,6 +68,8 @@ def replay(method: Method, sc: BenchScenario, refs: list[FloatArray] | None, ste
         lat: Output latencies [ns], shape (≥ steps,).
         us: Output inputs u, shape (≥ steps, m).
         ws: Measured inputs per step (None without measured inputs).
+        inner: For a native method, output times measured inside C [ns], shape (≥ steps, 2):
+            the whole step (``OUT_STEP_NS``) and its solve loop (``OUT_SOLVE_TIME``).
 
     Returns:
         (failures, non_optimal): calls that raised (u = 0 applied) and calls the method did
@@ -70,6 +77,8 @@ def replay(method: Method, sc: BenchScenario, refs: list[FloatArray] | None, ste
     """
     step, ok, plant, dt = method.step, method.ok, sc.plant, sc.dt
     predicted = method.predicted if sc.predicted else None
+    native = method.native_out if inner is not None else None
+    step_ns, solve_s = native_indices()
     u_ref = sc.u_ref
     pc = time.perf_counter_ns
     x = np.array(sc.x0, dtype=np.float64)
@@ -84,6 +93,9 @@ def replay(method: Method, sc: BenchScenario, refs: list[FloatArray] | None, ste
         except Exception:  # a baseline that fails a step is counted, the replay goes on
             out = None
         lat[i] = pc() - t0
+        if native is not None:
+            inner[i, 0] = native[step_ns]  # type: ignore[index]
+            inner[i, 1] = native[solve_s] * 1e9  # type: ignore[index]
         if out is None:
             failures += 1
             us[i] = 0.0
@@ -101,6 +113,7 @@ def run_scenario(sc: BenchScenario, names: list[str], plan: dict[str, Any]) -> d
     refs, ws = sc.references(steps), sc.inputs(steps)
     methods = [make(n, sc) for n in names]
     lat_buf, u_buf = np.zeros(steps, dtype=np.int64), np.zeros((steps, sc.n_u))
+    in_buf = np.zeros((steps, 2))
     warm = min(plan["warmup"], steps)
     est: dict[str, float] = {}
     for m in methods:
@@ -113,6 +126,7 @@ def run_scenario(sc: BenchScenario, names: list[str], plan: dict[str, Any]) -> d
     spent = {m.name: 0 for m in methods}
     n_rep = {m.name: 0 for m in methods}
     lat: dict[str, list[np.ndarray]] = {m.name: [] for m in methods}
+    inner: dict[str, list[np.ndarray]] = {m.name: [] for m in methods}
     first_u: dict[str, np.ndarray] = {}
     counts = {m.name: [0, 0] for m in methods}
     gc_enabled = plan["gc"]
@@ -126,12 +140,15 @@ def run_scenario(sc: BenchScenario, names: list[str], plan: dict[str, Any]) -> d
                 gc.disable()
             t0 = time.perf_counter_ns()
             try:
-                f, no = replay(m, sc, refs, steps, lat_buf, u_buf, ws)
+                f, no = replay(m, sc, refs, steps, lat_buf, u_buf, ws,
+                               in_buf if m.native_out is not None else None)
             finally:
                 gc.enable()
             spent[m.name] += time.perf_counter_ns() - t0
             n_rep[m.name] += 1
             lat[m.name].append(lat_buf.copy())
+            if m.native_out is not None:
+                inner[m.name].append(in_buf.copy())
             counts[m.name][0] += f
             counts[m.name][1] += no
             if r == 0:
@@ -140,13 +157,29 @@ def run_scenario(sc: BenchScenario, names: list[str], plan: dict[str, Any]) -> d
              "warmup": warm, "est_us": est[m.name] / 1e3,
              "latencies_ns": np.concatenate(lat[m.name]).tolist(),
              "u": first_u[m.name].tolist(), "failures": counts[m.name][0],
-             "non_optimal": counts[m.name][1]} for m in methods]
-    out: dict[str, Any] = {"runs": runs, "accuracy": []}
+             "non_optimal": counts[m.name][1], "info": m.info,
+             **_inner_fields(inner[m.name])} for m in methods]
+    out: dict[str, Any] = {"runs": runs, "accuracy": [], "daqp_alone": []}
+    if plan.get("daqp_alone") and any(m.name == NATIVE for m in methods):
+        from pcbf_rt.bench.daqp_alone import measure_scenario
+
+        native_u = first_u[NATIVE]
+        out["daqp_alone"].append(measure_scenario(sc, refs, ws, steps, native_u,
+                                                  plan["min_calls"], plan["budget"]))
     if plan.get("accuracy") and sc.example == "lmi":
         for m in methods:
             if m.filter is not None:
                 out["accuracy"].append(_accuracy(m, sc, refs, steps))
     return out
+
+
+def _inner_fields(parts: list[np.ndarray]) -> dict[str, Any]:
+    """The C-timed step and solve loop of a native method's replays [ns] (empty otherwise)."""
+    if not parts:
+        return {}
+    both = np.concatenate(parts)
+    return {"c_step_ns": both[:, 0].astype(np.int64).tolist(),
+            "c_solve_ns": both[:, 1].astype(np.int64).tolist()}
 
 
 def _accuracy(m: Method, sc: BenchScenario, refs: list[FloatArray] | None, steps: int
@@ -187,11 +220,11 @@ def run_plan(plan: dict[str, Any]) -> dict[str, Any]:
                            "env": {k: os.environ.get(k) for k in ENV_KEYS},
                            "load_before": load_average(),
                            "timer_overhead_ns": timer_overhead_ns(),
-                           "runs": [], "accuracy": []}
+                           "runs": [], "accuracy": [], "daqp_alone": []}
     t0 = time.perf_counter()
     for name, methods in plan["methods"].items():
         part = run_scenario(scenarios[name], methods, plan)
-        for key in ("runs", "accuracy"):
+        for key in ("runs", "accuracy", "daqp_alone"):
             out[key] += part[key]
     out["wall_s"] = time.perf_counter() - t0
     out["load_after"] = load_average()
@@ -214,6 +247,10 @@ def main(argv: list[str] | None = None) -> int:
         from pcbf_rt.bench.alloc import run_alloc
 
         result = run_alloc(plan)
+    elif kind == "compile":
+        from pcbf_rt.bench.compile_time import run_compile
+
+        result = run_compile(plan)
     else:
         from pcbf_rt.bench.scaling import run_scaling
 

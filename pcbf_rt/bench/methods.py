@@ -3,10 +3,13 @@
 =========================  ===================================================================
 family                     what is timed per control step
 =========================  ===================================================================
-``pcbf_rt:<backend>``      the library's compiled filter call ``flt(x, u_ref, t)`` (daqp,
-                           osqp, proxsuite, piqp); ``pcbf_rt:daqp:norefine`` is the LMI cut QP
-                           without refinement rounds, ``pcbf_rt:daqp:nopredict`` without the
-                           predicted cut (``predict=False``)
+``pcbf_rt:native``         the library's filter call ``flt(x, u_ref, t)`` on the native engine
+                           (``engine="native"``: the step is one compiled C call, DAQP inside
+                           it); ``:norefine`` / ``:nopredict`` as below
+``pcbf_rt:<backend>``      the same call on the Python engine (``engine="python"``) with
+                           backend daqp, osqp, proxsuite or piqp; ``pcbf_rt:daqp:norefine`` is
+                           the LMI cut QP without refinement rounds, ``pcbf_rt:daqp:nopredict``
+                           without the predicted cut (``predict=False``)
 ``floor:daqp``             the same QP hand-written for this one problem against
                            ``daqp.Model`` (:mod:`pcbf_rt.bench.hand_acc`, ``hand_lmi``);
                            ``floor:daqp:norefine``, ``floor:daqp:nopredict`` likewise
@@ -25,8 +28,9 @@ family                     what is timed per control step
                            with the environment cbfpy's demos set
 =========================  ===================================================================
 
-The leash, unicycle and point-robot scenarios offer the library's backends and their floors
-(:mod:`pcbf_rt.bench.hand_examples`, :mod:`pcbf_rt.bench.hand_point_robot`).
+The leash, unicycle and point-robot scenarios offer the library's engines and backends and
+their floors (:mod:`pcbf_rt.bench.hand_examples`, :mod:`pcbf_rt.bench.hand_point_robot`). A
+native method also yields the step's own time measured inside C (:attr:`Method.native_out`).
 """
 
 from __future__ import annotations
@@ -44,17 +48,21 @@ StepFn = Callable[..., Any]
 
 _QPSOLVERS = ("osqp", "proxqp", "piqp", "daqp", "quadprog", "clarabel")
 _BACKENDS = ("daqp", "osqp", "proxsuite", "piqp")
-ACC_METHODS = (*(f"pcbf_rt:{b}" for b in _BACKENDS), "floor:daqp",
+NATIVE = "pcbf_rt:native"
+"""The library on its native engine (DAQP in the compiled step)."""
+_LIBRARY = (NATIVE, *(f"pcbf_rt:{b}" for b in _BACKENDS))
+ACC_METHODS = (*_LIBRARY, "floor:daqp",
                *(f"qpsolvers:{s}" for s in _QPSOLVERS), "qpsolvers:osqp:builtin",
                "cvxpy:OSQP", "cvxpy:OSQP:builtin")
 """Every method of the adaptive-cruise scenarios, in report order."""
-LMI_METHODS = (*(f"pcbf_rt:{b}" for b in _BACKENDS), "pcbf_rt:daqp:norefine",
-               "pcbf_rt:daqp:nopredict", "floor:daqp", "floor:daqp:norefine",
-               "floor:daqp:nopredict", *(f"qpsolvers:{s}" for s in _QPSOLVERS),
-               "qpsolvers:osqp:builtin", "cvxpy:CLARABEL", "cvxpy:SCS", "sdp:clarabel",
-               "sdp:cvxpy-clarabel", "sdp:cvxpy-scs")
+LMI_METHODS = (*_LIBRARY, f"{NATIVE}:norefine", f"{NATIVE}:nopredict",
+               "pcbf_rt:daqp:norefine", "pcbf_rt:daqp:nopredict", "floor:daqp",
+               "floor:daqp:norefine", "floor:daqp:nopredict",
+               *(f"qpsolvers:{s}" for s in _QPSOLVERS), "qpsolvers:osqp:builtin",
+               "cvxpy:CLARABEL", "cvxpy:SCS", "sdp:clarabel", "sdp:cvxpy-clarabel",
+               "sdp:cvxpy-scs")
 """Every method of the LMI scenario, in report order."""
-EXAMPLE_METHODS = (*(f"pcbf_rt:{b}" for b in _BACKENDS), "floor:daqp")
+EXAMPLE_METHODS = (*_LIBRARY, "floor:daqp")
 """Every method of the leash and unicycle scenarios, in report order."""
 POINT_ROBOT_METHODS = (*EXAMPLE_METHODS, "cbfpy")
 """Every method of the cbfpy point-robot scenario, in report order (``cbfpy`` only where
@@ -62,7 +70,10 @@ cbfpy is installed: :func:`unavailable`)."""
 ENV: dict[str, dict[str, str]] = {"builtin": {"OSQP_ALGEBRA_BACKEND": "builtin"}}
 """Process environment a variant needs (such methods run in their own worker process)."""
 REFERENCE = "pcbf_rt:daqp"
-"""The method every other method's closed-loop u is compared with."""
+"""The method every other method's closed-loop u is compared with (the Python engine)."""
+SCENARIO_ENV = {"cbfpy_point_robot": "cbfpy"}
+"""Scenarios whose every method runs in the process of one method's environment, so that
+ratios to that method are measured in one process (cbfpy needs its demos' environment)."""
 
 
 def methods_for(example: str) -> tuple[str, ...]:
@@ -71,8 +82,39 @@ def methods_for(example: str) -> tuple[str, ...]:
             "cbfpy_point_robot": POINT_ROBOT_METHODS}.get(example, EXAMPLE_METHODS)
 
 
+def native_missing() -> str | None:
+    """Why the native engine cannot run here (None if it can: a C compiler, DAQP's C API)."""
+    from pcbf_rt.backends import daqp_c
+    from pcbf_rt.native.build import compiler
+
+    if compiler() is None:
+        return "no C compiler (set CC or install cc/gcc/clang)"
+    if not daqp_c.available():
+        return f"DAQP's C interface is not one the engine knows ({', '.join(daqp_c.SUPPORTED)})"
+    return None
+
+
+def native_indices() -> tuple[int, int]:
+    """Where a native step's results hold its own time [ns] and its solve loop's [s]."""
+    try:
+        from pcbf_rt.native import results
+    except ImportError:
+        from pcbf_rt.native import engine
+
+        return engine.OUT_STEP_NS, engine.OUT_SOLVE_TIME  # type: ignore[attr-defined]
+    return results.STEP_NS, results.SOLVE_TIME
+
+
+def variant_of(name: str) -> str:
+    """The variant suffix of a method name (``""``, ``":norefine"``, ``":nopredict"``)."""
+    parts = name.split(":")
+    return f":{parts[2]}" if len(parts) > 2 and parts[2] in ("norefine", "nopredict") else ""
+
+
 def unavailable(name: str) -> str | None:
     """Why method ``name`` cannot run on this machine (None if it can)."""
+    if name.startswith(NATIVE):
+        return native_missing()
     if name == "cbfpy":
         from pcbf_rt.bench.hand_point_robot import cbfpy_missing
 
@@ -80,8 +122,17 @@ def unavailable(name: str) -> str | None:
     return None
 
 
-def env_of(name: str) -> dict[str, str]:
-    """Environment variables the method's worker process needs (empty for most)."""
+def env_of(name: str, scenario: str | None = None) -> dict[str, str]:
+    """Environment variables the method's worker process needs (empty for most).
+
+    Args:
+        name: Method name.
+        scenario: The scenario it is measured on: in a :data:`SCENARIO_ENV` scenario every
+            method but the ``:builtin`` variants gets that method's environment.
+    """
+    shared = SCENARIO_ENV.get(scenario or "")
+    if shared is not None and not name.endswith(":builtin"):
+        name = shared
     if name == "cbfpy":
         from pcbf_rt.bench.hand_point_robot import CBFPY_ENV
 
@@ -106,6 +157,9 @@ class Method:
         filter: The :class:`SafetyFilter` behind the method, if any.
         predicted: x̂⁺ of the last step (the model's RK4 step under its u), if the method
             computes it.
+        native_out: The native step's results array (``engine.OUT_*``), read after each call
+            for the step's own time inside C; None for other methods.
+        info: Free-form facts about the method (the engine's description).
     """
 
     name: str
@@ -114,6 +168,7 @@ class Method:
     ok: Callable[[], bool]
     filter: SafetyFilter | None = None
     predicted: Callable[[], FloatArray] | None = None
+    native_out: FloatArray | None = None
     info: dict[str, Any] = field(default_factory=dict)
 
 
@@ -122,7 +177,25 @@ def _library(name: str, flt: SafetyFilter) -> Method:
         last = flt.last
         return last is not None and last.status.value == "optimal"
 
-    return Method(name, flt, flt.reset, ok, flt, flt.predicted_state)
+    nat = flt._native
+    return Method(name, flt, flt.reset, ok, flt, flt.predicted_state,
+                  None if nat is None else nat.out, {"engine": flt.engine})
+
+
+def library_filter(sc: BenchScenario, backend: str, engine: str, variant: str = "",
+                   ) -> SafetyFilter:
+    """The library's filter of scenario ``sc`` (``variant`` ``:norefine`` or ``:nopredict``).
+
+    Args:
+        sc: The scenario.
+        backend: QP backend name.
+        engine: ``"native"`` or ``"python"``.
+        variant: ``""``, ``":norefine"`` (no refinement rounds) or ``":nopredict"``.
+    """
+    rounds = 0 if variant == ":norefine" else None
+    problem = sc.problem(predict=False) if variant == ":nopredict" else sc.problem()
+    return SafetyFilter(problem, backend=backend, dt=sc.dt, max_refine_rounds=rounds,
+                        engine=engine)
 
 
 def _hand(name: str, obj: Any) -> Method:
@@ -147,10 +220,10 @@ def make(name: str, sc: BenchScenario) -> Method:
     parts = name.split(":")
     family, solver, variant = parts[0], parts[1] if len(parts) > 1 else "", parts[2:]
     if family == "pcbf_rt":
-        rounds = 0 if variant == ["norefine"] else None
-        problem = sc.problem(predict=False) if variant == ["nopredict"] else sc.problem()
-        return _library(name, SafetyFilter(problem, backend=solver, dt=sc.dt,
-                                           max_refine_rounds=rounds))
+        native = solver == "native"
+        flt = library_filter(sc, "daqp" if native else solver,
+                             "native" if native else "python", variant_of(name))
+        return _library(name, flt)
     if family == "sdp":
         from pcbf_rt.sdp import exact_filter
 

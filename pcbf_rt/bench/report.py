@@ -1,194 +1,20 @@
-"""The Markdown report and the figures of a results document."""
+"""The Markdown report of a results document and the short table of a run."""
 
 from __future__ import annotations
 
-import math
-from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-
-def _f(v: Any, digits: int = 3) -> str:
-    if v is None or (isinstance(v, float) and math.isnan(v)):
-        return "–"
-    if isinstance(v, float):
-        if v == 0.0:
-            return "0"
-        if abs(v) >= 1000:
-            return f"{v:,.0f}"
-        if abs(v) < 1e-3:
-            return f"{v:.1e}"
-        return f"{v:.{digits}g}"
-    return str(v)
-
-
-def _pct(v: Any) -> str:
-    return "–" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{100 * v:.3g} %"
-
-
-def results_table(results: list[dict[str, Any]], scenario: str) -> list[str]:
-    """The per-method latency table of one scenario."""
-    lines = ["| method | n | p50 µs | p90 µs | p99 µs | p99.9 µs | max µs | mean µs | "
-             "miss 1 kHz | miss 10 kHz | p50 / floor | max abs Δu vs pcbf_rt:daqp | "
-             "max abs u − u_SDP | non-opt. / failed |",
-             "|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|"]
-    for r in results:
-        if r["scenario"] != scenario:
-            continue
-        lines.append(
-            f"| `{r['method']}` | {r['n']} | {_f(r['p50_us'])} | {_f(r['p90_us'])} | "
-            f"{_f(r['p99_us'])} | {_f(r['p999_us'])} | {_f(r['max_us'])} | "
-            f"{_f(r['mean_us'])} | {_pct(r['miss_1khz'])} | {_pct(r['miss_10khz'])} | "
-            f"{_f(r.get('p50_over_floor'))} | {_f(r.get('max_abs_du_ref'))} | "
-            f"{_f(r.get('max_abs_du_sdp'))} | {r['non_optimal']} / {r['failures']} |")
-    return lines
-
-
-def targets_table(targets: list[dict[str, Any]]) -> list[str]:
-    """The latency targets: value, limit, met or missed by how much."""
-    lines = ["| scenario | target | measured | per repeat | met | missed by |",
-             "|---|---|--:|---|---|--:|"]
-    for t in targets:
-        runs = ", ".join(_f(v) for v in t["per_repeat"])
-        miss = "–" if t["missed_by_factor"] is None else f"{t['missed_by_factor']:.2f}×"
-        lines.append(f"| {t['scenario']} | {t['description']} | {_f(t['value'])} | {runs} | "
-                     f"{'yes' if t['met'] else '**no**'} | {miss} |")
-    return lines
-
-
-def alloc_table(alloc: list[dict[str, Any]]) -> list[str]:
-    """The tracemalloc results."""
-    lines = ["| loop | method | calls | baseline B | end B | growth B | growth outside the "
-             "harness B | slope B / 10⁴ calls | peak B | non-opt. |",
-             "|---|---|--:|--:|--:|--:|--:|--:|--:|--:|"]
-    for a in alloc:
-        lines.append(f"| {a['scenario']} | `{a['method']}` | {a['calls']:,} | "
-                     f"{a['traced_bytes_baseline']:,} | {a['traced_bytes_end']:,} | "
-                     f"{a['growth_bytes']:,} | {a['growth_outside_harness_bytes']:,} | "
-                     f"{_f(a['slope_bytes_per_1e4_calls'])} | "
-                     f"{a['traced_peak']:,} | {a['non_optimal_steps']} |")
-    for a in alloc:
-        top = "; ".join(f"{t['where']} {t['size_diff']:+,} B ({t['count_diff']:+} blocks)"
-                        for t in a["top_growth"][:3])
-        lines.append(f"\nLargest traced differences, {a['scenario']}: {top or 'none'}.")
-    return lines
-
-
-def scaling_table(records: list[dict[str, Any]], cross: dict[str, Any]) -> list[str]:
-    """p50 / p99 per (axis, size, backend) and the crossover per axis."""
-    backends = list(dict.fromkeys(r["backend"] for r in records))
-    head = " | ".join(f"{b} p50 / p99 µs" for b in backends)
-    lines = [f"| axis | size | rows × n_z | {head} | OSQP / best dense (p50) | "
-             "solver share of p50 (daqp) | non-optimal steps |",
-             "|---|--:|---|" + "--:|" * len(backends) + "--:|--:|---|"]
-    for axis in dict.fromkeys(r["axis"] for r in records):
-        ratio = {q["size"]: q for q in cross["p50_us"][axis]["per_size"]}
-        for size in sorted({r["size"] for r in records if r["axis"] == axis}):
-            at = {r["backend"]: r for r in records if r["axis"] == axis and r["size"] == size}
-            any_r = next(iter(at.values()))
-            cells = " | ".join(f"{_f(at[b]['p50_us'])} / {_f(at[b]['p99_us'])}"
-                               if b in at else "–" for b in backends)
-            q = ratio.get(size)
-            d = at.get("daqp")
-            share = "–" if d is None else f"{100 * d['solver_p50_us'] / d['p50_us']:.0f} %"
-            mark = " (ext.)" if any_r.get("extended") else ""
-            bad = ", ".join(f"{b} {at[b]['non_optimal']}" for b in backends
-                            if b in at and at[b]["non_optimal"]) or "0"
-            lines.append(f"| {axis} | {size}{mark} | {any_r['rows']} × {any_r['n_z']} | {cells} "
-                         f"| {_f(q['osqp_over_best_dense']) if q else '–'} | {share} | {bad} |")
-    return lines
-
-
-def ecdf_figure(doc: dict[str, Any], path: Path, raw: dict[tuple[str, str], Any]) -> None:
-    """Latency ECDF per scenario (log-x), one line per method, deadlines marked."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    scenarios = list(dict.fromkeys(r["scenario"] for r in doc["results"]))
-    cols = 2 if len(scenarios) > 1 else 1
-    rows = math.ceil(len(scenarios) / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(8.6 * cols, 5.0 * rows), squeeze=False)
-    styles = {"pcbf_rt": "-", "floor": "-", "qpsolvers": "--", "cvxpy": ":", "sdp": "-."}
-    for ax, sc in zip(axes.flat, scenarios, strict=False):
-        names = [r["method"] for r in doc["results"] if r["scenario"] == sc]
-        seen: dict[str, int] = {}
-        for name in names:
-            family = name.split(":")[0]
-            i = seen[family] = seen.get(family, -1) + 1
-            us = np.sort(np.asarray(raw[(sc, name)], dtype=float) / 1e3)
-            y = np.arange(1, us.size + 1) / us.size
-            color = ("black", "0.55")[i % 2] if family == "floor" else f"C{i % 10}"
-            ax.step(us, y, where="post", ls=styles.get(family, "-"), color=color,
-                    lw=2.0 if family in ("pcbf_rt", "floor") else 1.3, label=name)
-        for limit, text in ((100.0, "10 kHz"), (1000.0, "1 kHz")):
-            ax.axvline(limit, color="0.5", lw=0.8, ls=":")
-            ax.text(limit, 1.01, text, color="0.4", fontsize=8, ha="center")
-        ax.set_xscale("log")
-        ax.set_ylim(0.0, 1.06)
-        ax.set_xlabel("filter call latency [µs] (log)")
-        ax.set_ylabel("fraction of calls ≤ latency")
-        ax.set_title(sc, pad=14)
-        ax.grid(True, which="both", alpha=0.25)
-        ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
-    for ax in list(axes.flat)[len(scenarios):]:
-        ax.set_visible(False)
-    m = doc["machine"]
-    fig.suptitle(f"pcbf_rt latency ECDF — {m['cpu_model']}, {m['cores']} cores, "
-                 f"Python {m['python']}", fontsize=11)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def scaling_figure(doc: dict[str, Any], path: Path) -> None:
-    """p50 (solid) and p99 (dashed) against problem size per axis and backend."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    recs = doc["scaling"]
-    axes_names = list(dict.fromkeys(r["axis"] for r in recs))
-    fig, axes = plt.subplots(1, len(axes_names), figsize=(5.2 * len(axes_names), 4.4),
-                             squeeze=False)
-    labels = {"pieces": "barrier pieces", "params": "parameter dimension n_k",
-              "lmi": "LMI size r"}
-    for ax, axis in zip(axes.flat, axes_names, strict=True):
-        for i, b in enumerate(dict.fromkeys(r["backend"] for r in recs)):
-            pts = sorted((r["size"], r["p50_us"], r["p99_us"]) for r in recs
-                         if r["axis"] == axis and r["backend"] == b)
-            xs = [p[0] for p in pts]
-            color = f"C{i}"
-            ax.plot(xs, [p[1] for p in pts], "-o", ms=3, color=color, label=f"{b} p50")
-            ax.plot(xs, [p[2] for p in pts], "--", color=color, alpha=0.6, label=f"{b} p99")
-        cross = doc["crossover"]["p50_us"][axis]["crossover_size"]
-        ax.set_title(f"{labels.get(axis, axis)} — crossover: {cross or 'none'}")
-        ax.set_xscale("log", base=2)
-        ax.set_yscale("log")
-        ax.set_xlabel(labels.get(axis, axis))
-        ax.set_ylabel("filter call [µs]")
-        ax.grid(True, which="both", alpha=0.25)
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def summary_table(results: list[dict[str, Any]]) -> list[str]:
-    """Methods × scenarios, each cell p50 / p99 in µs."""
-    scenarios = list(dict.fromkeys(r["scenario"] for r in results))
-    methods = list(dict.fromkeys(r["method"] for r in results))
-    cell = {(r["scenario"], r["method"]): r for r in results}
-    lines = ["| method | " + " | ".join(scenarios) + " |",
-             "|---|" + "--:|" * len(scenarios)]
-    for m in methods:
-        cells = [f"{_f(cell[(s, m)]['p50_us'])} / {_f(cell[(s, m)]['p99_us'])}"
-                 if (s, m) in cell else "–" for s in scenarios]
-        lines.append(f"| `{m}` | " + " | ".join(cells) + " |")
-    return lines
+from pcbf_rt.bench.tables import (
+    alloc_table,
+    compile_table,
+    fmt,
+    gap_table,
+    marginal_lines,
+    results_table,
+    scaling_table,
+    summary_table,
+    targets_table,
+)
 
 
 def _machine_lines(doc: dict[str, Any]) -> list[str]:
@@ -260,8 +86,8 @@ def short_table(doc: dict[str, Any]) -> str:
                 ratio = r.get("p50_over_floor")
                 bad = (f"  non-optimal {r['non_optimal']}, failed {r['failures']}"
                        if r["non_optimal"] or r["failures"] else "")
-                lines.append(f"  {r['method']:<24} p50 {_f(r['p50_us']):>7} µs  p99 "
-                             f"{_f(r['p99_us']):>7} µs  p50/floor "
+                lines.append(f"  {r['method']:<24} p50 {fmt(r['p50_us']):>7} µs  p99 "
+                             f"{fmt(r['p99_us']):>7} µs  p50/floor "
                              f"{'–' if ratio is None else f'{ratio:.2f}':>5}{bad}")
         lines += [f"  {u['method']}: not measured: {u['reason']}"
                   for u in doc.get("unavailable", []) if u["scenario"] == sc]
@@ -270,6 +96,13 @@ def short_table(doc: dict[str, Any]) -> str:
                           for axis, cr in doc["crossover"]["p50_us"].items())
         lines.append(f"scaling: {len(doc['scaling'])} (axis, size, backend) records; OSQP "
                      f"fastest from size: {cross}")
+    tg = doc.get("targets", [])
+    missed = [t for t in tg if t["met"] is False]
+    if tg:
+        text = "; ".join(f"{t['target']} {t['scenario']} {fmt(t['value'])}" for t in missed[:4])
+        more = f" (+{len(missed) - 4} more)" if len(missed) > 4 else ""
+        lines.append(f"targets: {sum(t['met'] is True for t in tg)} met, {len(missed)} missed"
+                     f"{': ' + text + more if missed else ''}")
     return "\n".join(lines)
 
 
@@ -285,8 +118,17 @@ def markdown(doc: dict[str, Any]) -> str:
              "## Machine", "", *_machine_lines(doc), "",
              "## Summary: p50 / p99 per call [µs]", "", *summary_table(doc["results"]), "",
              *unavailable_lines(doc), *([""] if doc.get("unavailable") else []),
-             "## Targets (p50 ratios measured side by side in the same processes)", "",
-             *targets_table(doc["targets"]), ""]
+             "## Targets", "",
+             "Speed targets are ratios of p50s measured side by side in the same worker "
+             "processes (interleaved replays); *per repeat* is the ratio within each "
+             "repetition.", "", *targets_table(doc["targets"]), ""]
+    if doc.get("gap"):
+        lines += ["## The native call, its step inside C and DAQP alone (µs)", "",
+                  "*C step*: the step's own time measured inside C (`OUT_STEP_NS`); *C solve "
+                  "loop*: its solves, rounds and verification; *DAQP alone*: DAQP's update + "
+                  "solve on the same replay's QPs, timed inside C, summed per step — the "
+                  "physical limit of a step that solves with DAQP.", "",
+                  *gap_table(doc["gap"]), ""]
     for sc in dict.fromkeys(r["scenario"] for r in doc["results"]):
         lines += [f"## {sc}", "", *results_table(doc["results"], sc), ""]
         lines += [*(f"- `{u['method']}`: not measured: {u['reason']}"
@@ -296,7 +138,7 @@ def markdown(doc: dict[str, Any]) -> str:
     if doc.get("alloc"):
         lines += ["## Allocation (tracemalloc)", "", *alloc_table(doc["alloc"]), ""]
     if doc.get("scaling"):
-        lines += ["## Scaling: dense backends against OSQP", "",
+        lines += ["## Scaling: the engines and the dense backends against OSQP", "",
                   *scaling_table(doc["scaling"], doc["crossover"]), ""]
         for key, label in (("p50_us", "whole call p50"), ("solver_p50_us", "solver p50")):
             for axis, cr in doc["crossover"][key].items():
@@ -309,6 +151,9 @@ def markdown(doc: dict[str, Any]) -> str:
                     text += (f" (OSQP / best dense, smallest ratio "
                              f"{worst['osqp_over_best_dense']:.2f} at size {worst['size']})")
                 lines.append(f"- {axis}, {label}: {text}")
-        lines.append("")
+        lines += [*marginal_lines(doc.get("marginal") or {}), ""]
+    if doc.get("compile"):
+        lines += ["## Compile time of the native engine", "", *compile_table(doc["compile"]),
+                  ""]
     lines += ["## Notes", "", *doc.get("notes", []), ""]
     return "\n".join(lines)

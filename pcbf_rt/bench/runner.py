@@ -23,8 +23,8 @@ from typing import IO, Any
 
 import numpy as np
 
-from pcbf_rt.bench import machine, scaling, stats
-from pcbf_rt.bench.methods import REFERENCE, all_names, env_of, methods_for, unavailable
+from pcbf_rt.bench import alloc, compile_time, machine, scaling, stats, targets
+from pcbf_rt.bench.methods import REFERENCE, all_names, env_of, methods_for, unavailable, variant_of
 from pcbf_rt.bench.scenarios import SCENARIO_NAMES, all_scenarios
 
 SCHEMA = "pcbf_rt.bench/1"
@@ -45,8 +45,9 @@ class Settings:
     pin: int | None = None
     gc: bool = True
     alloc: bool = False
-    alloc_calls: int = 100_000
+    alloc_calls: int = 1_000_000
     scaling: bool = False
+    compile: bool = False
     extended: bool = False
     min_calls: int = 10_000
     budget: float = 4.0
@@ -58,6 +59,13 @@ class Settings:
         """Shrink everything so a whole run takes about 30 s (replays truncated)."""
         self.min_calls, self.budget, self.warmup = 0, 0.0, 30
         self.alloc_calls = min(self.alloc_calls, 10_000)
+
+    def apply_all(self) -> None:
+        """Switch on everything the targets need besides the latency replays and DAQP alone.
+
+        That is the allocation check, the scaling sweep and the compile times.
+        """
+        self.alloc = self.scaling = self.compile = True
 
 
 def validate(s: Settings) -> tuple[dict[str, dict[str, list[str]]], list[dict[str, str]]]:
@@ -97,7 +105,7 @@ def validate(s: Settings) -> tuple[dict[str, dict[str, list[str]]], list[dict[st
                 if why is not None:
                     skipped.append({"scenario": name, "method": m, "reason": why})
                     continue
-                key = json.dumps(env_of(m), sort_keys=True)
+                key = json.dumps(env_of(m, name), sort_keys=True)
                 groups.setdefault(key, {}).setdefault(name, []).append(m)
                 used.add(m)
     for m in s.methods or []:
@@ -201,11 +209,51 @@ def _pool(workers: list[dict[str, Any]], order: dict[str, list[str]]) -> list[di
             a = acc.get((sc, name))
             rec["max_abs_du_sdp"] = None if a is None else a["max_abs_du_sdp"]
             rec["mean_abs_du_sdp"] = None if a is None else a["mean_abs_du_sdp"]
+            rec["engine"] = runs[0].get("info", {}).get("engine")
+            rec.update(_inner(runs))
             out.append(rec)
-    floor = {r["scenario"]: r["p50_us"] for r in out if r["method"] == "floor:daqp"}
+    floor = {(r["scenario"], variant_of(r["method"])): r["p50_us"] for r in out
+             if r["method"].startswith("floor:daqp")}
     for r in out:
-        r["p50_over_floor"] = r["p50_us"] / floor[r["scenario"]] if r["scenario"] in floor \
-            else None
+        f = floor.get((r["scenario"], variant_of(r["method"])))
+        r["floor_method"] = None if f is None else f"floor:daqp{variant_of(r['method'])}"
+        r["p50_over_floor"] = None if f is None else r["p50_us"] / f
+    return out
+
+
+def _inner(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The C-timed step and solve loop of a native method: p50/p99 pooled and per repeat."""
+    if "c_step_ns" not in runs[0]:
+        return {}
+    out: dict[str, Any] = {}
+    for key, label in (("c_step_ns", "c_step"), ("c_solve_ns", "c_solve")):
+        pooled = stats.summarize(np.concatenate([np.asarray(r[key]) for r in runs]))
+        out[f"{label}_p50_us"], out[f"{label}_p99_us"] = pooled["p50_us"], pooled["p99_us"]
+        out[f"{label}_p50_us_per_repeat"] = [stats.summarize(r[key])["p50_us"] for r in runs]
+    return out
+
+
+def _pool_daqp(workers: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One DAQP-alone record per scenario from every worker's passes."""
+    parts: dict[str, list[dict[str, Any]]] = {}
+    for w in workers:
+        for d in w.get("daqp_alone", []):
+            parts.setdefault(d["scenario"], []).append(d)
+    out = []
+    for sc, ds in parts.items():
+        step = stats.summarize(np.concatenate([np.asarray(d["per_step_ns"]) for d in ds]))
+        solve = stats.summarize(np.concatenate([np.asarray(d["per_solve_ns"]) for d in ds]))
+        out.append({"scenario": sc, "method": "daqp-alone", "n": step["n"],
+                    "p50_us": step["p50_us"], "p99_us": step["p99_us"],
+                    "mean_us": step["mean_us"],
+                    "p50_us_per_repeat": [stats.summarize(d["per_step_ns"])["p50_us"]
+                                          for d in ds],
+                    "per_solve_p50_us": solve["p50_us"],
+                    "solves_per_step": ds[0]["solves"] / ds[0]["steps"],
+                    "cold_setups": ds[0]["cold_setups"],
+                    "max_abs_dz": max(d["max_abs_dz"] for d in ds),
+                    "max_abs_du_native": max(d["max_abs_du_native"] for d in ds),
+                    "clock_overhead_ns": ds[0]["clock_overhead_ns"]})
     return out
 
 
@@ -223,8 +271,9 @@ def run(s: Settings, err: IO[str]) -> tuple[dict[str, Any], dict[tuple[str, str]
                            "command": s.argv, "machine": machine.describe(),
                            "unavailable": skipped}
     doc["config"] = {"scenarios": s.scenarios, "methods": s.methods, "repeat": s.repeat,
-                     "quick": s.quick, "pin": s.pin, "gc": s.gc, "min_calls": s.min_calls,
-                     "budget_s": s.budget, "warmup": s.warmup,
+                     "quick": s.quick, "alloc": s.alloc, "alloc_calls": s.alloc_calls,
+                     "scaling": s.scaling, "compile": s.compile, "pin": s.pin, "gc": s.gc,
+                     "min_calls": s.min_calls, "budget_s": s.budget, "warmup": s.warmup,
                      "max_steps": 300 if s.quick else None}
     with tempfile.TemporaryDirectory(prefix="pcbf-bench-lib-") as frozen:
         doc["code"] = snapshot(s.library, Path(frozen))
@@ -243,7 +292,7 @@ def _measure(s: Settings, groups: dict[str, dict[str, list[str]]], doc: dict[str
                     "process": label,
                     "pin": s.pin, "gc": s.gc, "warmup": s.warmup, "min_calls": s.min_calls,
                     "budget": s.budget, "max_steps": doc["config"]["max_steps"],
-                    "accuracy": rep == 0 and not env_extra}
+                    "accuracy": rep == 0 and not env_extra, "daqp_alone": True}
             print(f"bench: repeat {rep + 1}/{s.repeat}, {label} process ...", file=err)
             workers.append(_spawn(plan, env_extra, err))
     order: dict[str, list[str]] = {}
@@ -256,16 +305,37 @@ def _measure(s: Settings, groups: dict[str, dict[str, list[str]]], doc: dict[str
         order[sc].sort(key=rank.__getitem__)
     order = {sc: order[sc] for sc in s.scenarios if sc in order}
     doc["results"] = _pool(workers, order)
-    doc["targets"] = stats.targets(doc["results"])
+    doc["daqp_alone"] = _pool_daqp(workers)
     doc["workers"] = [{k: w[k] for k in ("repeat", "pid", "process", "affinity", "gc", "env",
                                          "load_before", "load_after", "wall_s",
                                          "timer_overhead_ns", "source_digest")}
                       for w in workers]
     digests = [w["source_digest"] for w in workers]
+    digests += _optional_parts(s, doc, frozen, err)
+    doc["code"].update({"source_digests": sorted(set(digests)), "workers": len(digests),
+                        "consistent": len(set(digests)) == 1})
+    doc["machine"]["load_average_end"] = machine.load_average()
+    doc["wall_s"] = time.perf_counter() - t0
+    doc["targets"] = targets.evaluate(doc)
+    doc["gap"] = targets.gaps(doc)
+    raw: dict[tuple[str, str], Any] = {}
+    for w in workers:
+        for r in w["runs"]:
+            raw.setdefault((r["scenario"], r["method"]), []).extend(r["latencies_ns"])
+    return doc, raw
+
+
+def _optional_parts(s: Settings, doc: dict[str, Any], frozen: str, err: IO[str]) -> list[str]:
+    """The allocation check, the scaling sweep and the compile times, as asked for.
+
+    Returns:
+        The source digest of every worker they ran.
+    """
+    digests = []
     if s.alloc:
-        print("bench: allocation check ...", file=err)
+        print(f"bench: allocation check ({s.alloc_calls:,} calls per filter) ...", file=err)
         plan = {"kind": "alloc", "frozen": frozen, "calls": s.alloc_calls, "pin": s.pin,
-                "backends": ["daqp"]}
+                "methods": list(alloc.METHODS)}
         part = _spawn(plan, {}, err)
         doc["alloc"] = part["alloc"]
         digests.append(part["source_digest"])
@@ -276,8 +346,8 @@ def _measure(s: Settings, groups: dict[str, dict[str, list[str]]], doc: dict[str
             plan = {"kind": "scaling", "frozen": frozen, "pin": s.pin,
                     "steps": 100 if s.quick else 500, "warmup": 20 if s.quick else 50,
                     "extended": s.extended and not s.quick}
-            if s.quick:  # small LMIs: compiling and replaying a 6×6 one takes seconds alone
-                plan["sizes"] = {"pieces": [1, 64], "params": [2, 32], "lmi": [2, 3]}
+            if s.quick:  # small sizes: a large OSQP replay or native build takes seconds alone
+                plan["sizes"] = {"pieces": [1, 16], "params": [2, 8], "lmi": [2]}
             part = _spawn(plan, {}, err)
             scaling_raw.append(part["scaling"])
             digests.append(part["source_digest"])
@@ -285,12 +355,18 @@ def _measure(s: Settings, groups: dict[str, dict[str, list[str]]], doc: dict[str
         doc["crossover"] = {"p50_us": scaling.crossovers(doc["scaling"], "p50_us"),
                             "solver_p50_us": scaling.crossovers(doc["scaling"],
                                                                 "solver_p50_us")}
-    doc["code"].update({"source_digests": sorted(set(digests)), "workers": len(digests),
-                        "consistent": len(set(digests)) == 1})
-    doc["machine"]["load_average_end"] = machine.load_average()
-    doc["wall_s"] = time.perf_counter() - t0
-    raw: dict[tuple[str, str], Any] = {}
-    for w in workers:
-        for r in w["runs"]:
-            raw.setdefault((r["scenario"], r["method"]), []).extend(r["latencies_ns"])
-    return doc, raw
+        doc["marginal"] = scaling.marginal(doc["scaling"])
+    if s.compile:
+        models = list(compile_time.QUICK_MODELS if s.quick else compile_time.MODELS)
+        phases = {}
+        with tempfile.TemporaryDirectory(prefix="pcbf-bench-cache-") as cache:
+            for phase in ("cold", "cached"):
+                print(f"bench: compile time, {phase} cache ...", file=err)
+                plan = {"kind": "compile", "frozen": frozen, "phase": phase, "models": models}
+                part = _spawn(plan, {"PCBF_RT_CACHE": cache}, err)
+                phases[phase] = part["compile"]
+                digests.append(part["source_digest"])
+                # a model whose first build failed has nothing cached: not tried again
+                models = [m["model"] for m in part["compile"]["models"] if "error" not in m]
+        doc["compile"] = compile_time.summarize(phases["cold"], phases["cached"])
+    return digests

@@ -3,8 +3,12 @@
 =============================  ================================================================
 scenario                       closed loop
 =============================  ================================================================
-``acc_*``                      the paper's three adaptive-cruise scenarios (§4.1), u_ref = 1
-``lmi_double_integrator``      the §4.2 LMI example, u_ref = 0.5 + cos 6t, dt = 0.005
+``acc_*``                      the paper's three adaptive-cruise scenarios (§4.1), u_ref = 1;
+                               ``acc_sinusoid_leader`` and ``acc_stop_and_go`` as their shipped
+                               configs (leader and u_ref signals, horizon)
+``lmi_double_integrator``      the §4.2 LMI example, u_ref = 0.5 + cos 6t, dt = 0.005;
+                               ``lmi_step_reference`` and ``lmi_two_tone`` as their shipped
+                               configs (u_ref, horizon; LQR weights of k(0))
 ``leash``                      ``examples/leash.py``: go-to-goal clip(goal − x, −1, 1), goal
                                (6, 2), 1000 steps, plant x⁺ = x + dt·u
 ``unicycle``                   ``examples/unicycle.py``: its go-to-goal reference, x0 = (−3, 0,
@@ -17,7 +21,10 @@ scenario                       closed loop
 
 The double-integrator plants step exactly under a held u (x1⁺ = x1 + dt·x2 + ½dt²u,
 x2⁺ = x2 + dt·u), the map the model's RK4 step computes up to rounding. Step sizes and horizons
-of the paper's examples are those of the shipped configs (``configs/``).
+of the paper's examples are those of the shipped configs (``configs/``): every shipped scenario
+(not the sweeps) is a benchmark scenario. The signals of the configs' own scenarios are
+:data:`CONFIG_SIGNALS` (built with :func:`pcbf_rt.signals.from_config`, as the config loader
+does).
 """
 
 from __future__ import annotations
@@ -184,13 +191,75 @@ def _sudden_stop(t: float) -> float:
     return min(2.0 + 1.0 * t, 10.0)
 
 
+CONFIG_SIGNALS: dict[str, dict[str, dict[str, Any]]] = {
+    "acc_sinusoid_leader": {
+        "leader": {"kind": "sinusoid", "d0": 4.0, "speed": 1.5, "amplitude": 0.5,
+                   "omega": 2.0},
+        "reference": {"kind": "sinusoid", "offset": 0.5, "amplitudes": [0.8, 0.3],
+                      "omegas": [1.5, 4.0], "phases": [0.0, 1.0]}},
+    "acc_stop_and_go": {
+        "leader": {"kind": "piecewise_linear", "times": [0.0, 4.0, 7.0, 10.0, 13.0, 17.0, 20.0],
+                   "positions": [3.0, 9.0, 9.0, 12.0, 12.0, 20.0, 26.0]},
+        "reference": {"kind": "piecewise_constant", "times": [0.0, 6.0, 12.0, 18.0],
+                      "values": [1.0, 0.4, 1.0, -0.2]}},
+    "lmi_step_reference": {
+        "reference": {"kind": "piecewise_constant", "times": [0.0, 0.8, 1.6, 2.4, 3.2],
+                      "values": [1.2, -0.4, 0.9, -1.2, 0.6]}},
+    "lmi_two_tone": {
+        "reference": {"kind": "sinusoid", "offset": 0.8, "amplitudes": [1.5, 0.6],
+                      "omegas": [3.0, 9.0], "phases": [0.0, 0.5]}},
+}
+"""The ``[signals]`` tables of the shipped configs built here (equal to ``configs/``)."""
+CONFIG_HORIZONS = {"acc_sinusoid_leader": 20.0, "acc_stop_and_go": 24.0,
+                   "lmi_step_reference": 4.0, "lmi_two_tone": 5.0}
+"""Their horizons [s] (``scenario.horizon``)."""
+LMI_TWO_TONE_Q = ((4.0, 0.0), (0.0, 1.0))
+"""``lmi_two_tone``'s LQR state weight of k(0) (``model.lqr_Q``; the others use I)."""
+
+
+def _signal_reference(role_table: dict[str, Any]) -> Reference:
+    from pcbf_rt.signals import from_config
+
+    sig = from_config("reference", role_table)
+    return lambda t, x: np.array([sig.value(t)])
+
+
+def _acc_config(name: str) -> BenchScenario:
+    from pcbf_rt.models import acc
+    from pcbf_rt.signals import from_config
+
+    leader = from_config("leader", CONFIG_SIGNALS[name]["leader"])
+
+    def problem() -> Model:
+        return acc.make_model(leader)
+
+    return BenchScenario(name, "acc", 0.01, round(CONFIG_HORIZONS[name] / 0.01), problem,
+                         _signal_reference(CONFIG_SIGNALS[name]["reference"]), (0.0, 0.0),
+                         double_integrator(0.01), leader=leader.value)
+
+
+def _lmi_config(name: str, lqr_q: Any = None) -> BenchScenario:
+    from pcbf_rt.models import lmi
+
+    def problem(**kw: Any) -> Model:
+        return lmi.make_model(lqr_Q=None if lqr_q is None else np.array(lqr_q), **kw)
+
+    return BenchScenario(name, "lmi", 0.005, round(CONFIG_HORIZONS[name] / 0.005), problem,
+                         _signal_reference(CONFIG_SIGNALS[name]["reference"]), lmi.X0,
+                         double_integrator(0.005))
+
+
 def all_scenarios() -> dict[str, BenchScenario]:
     """Every benchmark scenario by name (module doc)."""
     out = [_acc("stopped_leader", _stopped), _acc("constant_speed_leader", _constant_speed),
-           _acc("sudden_stop", _sudden_stop), _lmi(), _leash(), _unicycle(), _point_robot()]
+           _acc("sudden_stop", _sudden_stop), _acc_config("acc_sinusoid_leader"),
+           _acc_config("acc_stop_and_go"), _lmi(), _lmi_config("lmi_step_reference"),
+           _lmi_config("lmi_two_tone", LMI_TWO_TONE_Q), _leash(), _unicycle(), _point_robot()]
     return {s.name: s for s in out}
 
 
 SCENARIO_NAMES = ("acc_stopped_leader", "acc_constant_speed_leader", "acc_sudden_stop",
-                  "lmi_double_integrator", "leash", "unicycle", "cbfpy_point_robot")
+                  "acc_sinusoid_leader", "acc_stop_and_go", "lmi_double_integrator",
+                  "lmi_step_reference", "lmi_two_tone", "leash", "unicycle",
+                  "cbfpy_point_robot")
 """Names accepted by ``--scenario``."""
