@@ -12,8 +12,9 @@ class SilencedOutput:
     """Context manager redirecting file descriptors (1 = stdout, 2 = stderr) to /dev/null.
 
     C's stdio buffers are flushed before the descriptors are restored, so buffered solver text
-    goes to /dev/null too. Costs ≈ 0.7 µs per descriptor and use (measured). Text written to
-    the same descriptors by other threads during a solve is lost as well;
+    goes to /dev/null too. The cost is two ``dup2`` calls per descriptor and a flush per use,
+    small against a solve. Text written to the same descriptors by other threads during a
+    solve is lost as well;
     ``SolverOptions(quiet=False)`` keeps solver output instead.
     """
 

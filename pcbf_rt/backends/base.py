@@ -23,8 +23,9 @@ from pcbf_rt.constraints.base import FloatArray
 from pcbf_rt.errors import BackendError, SolverError
 
 _SCALAR_ROWS = 20
-"""Up to this many rows the verification runs on Python floats: measured 1.9 against 2.6 µs
-at 10 rows, even at 20, 4.0 against 2.7 µs at 41 (NumPy's cost is nearly flat)."""
+"""Up to this many rows the verification runs on Python floats: a Python-float loop is faster
+than NumPy's four calls up to about 20 rows, and NumPy's cost is nearly flat in the row count,
+so beyond that NumPy wins."""
 
 
 class QpStatus(enum.Enum):
@@ -49,7 +50,8 @@ class SolverOptions:
         verify_tol: A "solved" answer is accepted only if it satisfies every row to
             verify_tol·(1 + |bound|); otherwise the solve counts as failed (status ERROR).
             DAQP warm-started on the degenerate slack QP was seen returning a point 0.014
-            outside a row while reporting success. ``0`` disables the check (≈ 1.5 µs).
+            outside a row while reporting success. ``0`` disables the check and saves its
+            cost (a matrix-vector product and a comparison per solve).
     """
 
     eps: float = 1e-9

@@ -14,14 +14,14 @@ from pcbf_rt.backends.base import Backend, QpStatus, SolverOptions
 from pcbf_rt.compiler import QpData
 
 PRIMAL_TOL = 1e-8
-"""1e-9 made DAQP cycle (exit −2) on the nearly parallel LMI refinement cuts; 1e-8 solved the
-same QPs (measured, docs/lmi.md)."""
+"""1e-9 makes DAQP cycle (exit −2) on the nearly parallel LMI refinement cuts; 1e-8 solves the
+same QPs (docs/lmi.md §2)."""
 
 # DAQP exit flags (daqp/include/constants.h). 4 (DAQP_EXIT_OPTIMAL_INEXACT): optimal, found
 # after cycling with the rounding level as the add tolerance, a hard row possibly missed by more
 # than primal_tol — accepted only through the answer check against every row (verify_tol), which
-# every kept answer passes (``Backend.solve`` / ``verify``). Measured: the slack relaxation of an
-# OSQP step that failed (§4.2, μ = 0.001, dt = 1e-3) returned 4 and was reported as an error.
+# every kept answer passes (``Backend.solve`` / ``verify``). The slack relaxation of a failed
+# OSQP step can end with 4 (docs/lmi.md §7), which must not count as an error.
 _STATUS = {1: QpStatus.SOLVED, 2: QpStatus.SOLVED, 4: QpStatus.SOLVED, -1: QpStatus.INFEASIBLE,
            -2: QpStatus.ERROR, -3: QpStatus.ERROR, -4: QpStatus.MAX_ITER,
            -5: QpStatus.ERROR, -6: QpStatus.ERROR, -7: QpStatus.TIME_LIMIT}
@@ -98,8 +98,8 @@ class DaqpBackend(Backend):
         if flag is None:
             # DAQP 0.11 returns NaN with exit flag 1 when a bound of a row in its working set
             # has become ±inf since the last solve (e.g. a min-barrier piece switched off):
-            # set it up again from the current data and solve cold (measured on a 2-row QP;
-            # tests/test_fastpath.py)
+            # set it up again from the current data and solve cold (tests/test_filter.py shows
+            # it on a 2-row QP)
             qp = self.qp
             assert qp is not None
             self.cold_retries += 1
@@ -119,7 +119,7 @@ class DaqpBackend(Backend):
             return flag
         # The model keeps pointers to qp's own buffers (setup copies nothing that is already
         # contiguous float64), so one bounds argument refreshes both sides (update mask bit
-        # 8); positional arguments skip keyword parsing (0.3 µs of 1.3 measured).
+        # 8); positional arguments skip keyword parsing, a sizeable share of the call.
         self._update(*self._update_args)
         x, fval, flag, info = self._solve_model()
         if fval != fval:
@@ -130,7 +130,7 @@ class DaqpBackend(Backend):
         return int(flag)
 
     def _rows_hold(self, tol: float) -> bool:
-        # DAQP's own loop over the rows (0.4 µs; the base class's is 1.7 on 9 rows)
+        # DAQP's own loop over the rows in C, several times faster than the base class's
         work = self._work
         if self.direct and work is not None:
             return work.rows_hold(tol)

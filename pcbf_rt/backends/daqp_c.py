@@ -1,11 +1,12 @@
 """DAQP's C API through ctypes: one warm workspace, update and solve without Python objects.
 
-``daqp.Model`` costs ≈ 2.5 µs per update + solve on the adaptive-cruise QP, of which DAQP's
-own work is well under 1 µs: ``update`` converts each array with ``np.ascontiguousarray``
+On a QP as small as the adaptive cruise's, most of what ``daqp.Model`` costs per update +
+solve is Python overhead rather than DAQP's own work (figures in docs/design.md §4):
+``update`` converts each array with ``np.ascontiguousarray``
 and ``solve`` builds an info dict and copies x and λ. The extension module exports DAQP's C
 functions, so this module calls ``daqp_update_ldp`` and ``daqp_solve`` directly on a workspace
-it owns, with the solution written straight into the backend's ``z`` (measured ≈ 1 µs for
-both calls, the same C code and data, so bit-for-bit the same answers as ``daqp.Model``).
+it owns, with the solution written straight into the backend's ``z`` (the same C code and
+data, so bit-for-bit the same answers as ``daqp.Model``, at a fraction of its overhead).
 
 The structs mirror ``daqp/csrc/include/types.h`` and ``api.h`` of DAQP 0.11.0. A mismatched
 layout would be memory corruption, so :func:`load` uses this path only for that version and
@@ -90,7 +91,8 @@ def load() -> tuple[Any, Any] | None:
 
     The first has typed entry points (setup, checked); the second untyped ``daqp_update_ldp``
     and ``daqp_solve`` for the hot path, called only with the ``byref`` arguments
-    :class:`DaqpWorkspace` builds (argument conversion was 0.8 of 1.6 µs per update + solve).
+    :class:`DaqpWorkspace` builds (ctypes' argument conversion would be about half the cost of
+    an update + solve).
     None when DAQP's version is not in :data:`SUPPORTED` or a symbol is missing.
     """
     try:

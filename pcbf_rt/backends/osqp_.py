@@ -12,11 +12,11 @@ solve on the detected active set) converged on every step and matched the exact 
 1e-12. So: loose ADMM + polishing; when polishing does not succeed (no active set found, or
 the polished point is rejected) ADMM continues warm at a 100× tighter tolerance and polishes
 again, down to ``SolverOptions.eps``. On the LMI example's nearly parallel refinement cuts
-polishing still fails often: 60 of 250 steps (dt = 0.01) end in the slack fallback, against
-100 when the fallback was a single tight ADMM solve — use DAQP or PIQP for LMI problems.
-Ruiz scaling is off: it made ADMM slower on these rows (max 3,250 vs 825 iterations).
+polishing still fails often, and on stressed settings many steps end in the slack fallback
+(fewer than with a single tight ADMM re-solve; docs/lmi.md §7) — use DAQP or PIQP for LMI
+problems. Ruiz scaling is off: it makes ADMM need several times more iterations on these rows.
 OSQP prints "Polishing not needed" from C even when not verbose; file descriptor 1 is
-redirected to /dev/null around each solve (≈ 0.7 µs) so a control loop's stdout stays clean.
+redirected to /dev/null around each solve so a control loop's stdout stays clean.
 """
 
 from __future__ import annotations

@@ -5,16 +5,15 @@ preallocated Fortran buffer. Infinite bounds are passed as ±inf: a large finite
 (1e20) made PIQP treat the row as a real distant bound and hit its iteration limit. Rows
 unbounded on both sides (inactive min-pieces) make PIQP print a notice on every update, so
 updates and solves run with stdout and stderr silenced. Interior-point iterates stop short of
-bounds when u_ref sits exactly on one (5.9e-5 measured at t = 0 of the adaptive-cruise
-example whatever eps_abs/eps_rel); checking the duality gap to 1e-12 brings that to 5e-7 in 15
+bounds when u_ref sits exactly on one (by 5.9e-5 at t = 0 of the adaptive-cruise example,
+whatever eps_abs/eps_rel); checking the duality gap to 1e-12 brings that to 5e-7 in 15
 iterations. That tight gap can stall at a degenerate vertex: at the adaptive cruise's standstill
 on the leader's stopping point (h0 = ρ1 = v = 0) it stayed at 2e-12…1.4e-9 for all 250
-iterations while the iterate was within 3e-11 of DAQP's answer, and 404 steps of a 300-run
-campaign (seed 7) went to the relaxation. An iteration-limited solve that meets PIQP's own
-default tolerances (residuals and gap ≤ 1e-8: PIQP with its defaults would have stopped there)
-is therefore accepted, still through the row check. Measured on that campaign: 404 → 6 relaxed
-steps; on the runs that had hit the limit and every tenth other run, the 399 answers
-accepted this way are within 2.9e-11 of DAQP's (max). The 250
+iterations while the iterate was within 3e-11 of DAQP's answer, so every such step would go
+to the relaxation. An iteration-limited solve that meets PIQP's own default tolerances
+(residuals and gap ≤ 1e-8: PIQP with its defaults would have stopped there) is therefore
+accepted, still through the row check. That leaves almost none of these steps to the
+relaxation, and the answers accepted this way agree with DAQP's to a few 1e-11. The 250
 iterations are still spent on such steps.
 """
 
