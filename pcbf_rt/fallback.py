@@ -99,8 +99,8 @@ class Fallback:
             self._solver = make_backend(self.backend_name, self.options)
             self._solver.setup(self._slack_qp)
         else:
-            # always cold: relaxed steps are rare and far apart, and a warm-started DAQP was
-            # measured returning wrong points on this degenerate QP (0.6 % of solves)
+            # always cold: relaxed steps are rare and far apart, and a warm-started DAQP can
+            # return wrong points on this degenerate QP
             self._solver.reset_warm_start()
         solver = self._solver
         status = solver.solve()

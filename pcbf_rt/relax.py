@@ -17,8 +17,8 @@ main QP, and only solved (cold) on steps where the main QP fails.
 The parameter constraints' rows weigh ``RHO_PRIORITY`` times more: a ρ row alone can always be
 met by moving k, so when the barrier rows cannot all be met the relaxation lets h fall faster
 than α allows rather than let k leave D_ρ — a k outside D_ρ loses the guarantee even where
-h is large (a campaign's double integrator, closing too fast for α, kept k̇ = 0 on equal
-weights while an orbiting obstacle moved out of the keep-out disk).
+h is large (on equal weights a double integrator closing too fast for α keeps k̇ = 0 while
+an orbiting obstacle moves out of the keep-out disk).
 """
 
 from __future__ import annotations

@@ -51,7 +51,7 @@ OVERSHOOT = 0.5
 """A cut of a row whose one-step condition is not affine in z aims past its linearisation by
 this fraction of the violation: ∂D_j/∂z·(z' − z) + D_j(z) ≥ ε + OVERSHOOT·|D_j(z)|. Where the
 exact set meets another row at a tangency, plain cuts close in only linearly (the violation
-fell about fourfold per round, measured); aiming past it reaches D_j ≥ −ε within the round
+falls about fourfold per round); aiming past it reaches D_j ≥ −ε within the round
 budget. The cut of a row whose D_j is affine in z is exact and aims at ε: an overshoot would
 only over-tighten it — by a quarter of the leader's speed when a leader stops in the
 high-order cruise (a ρ linear in k whose rate jumps), which made that step infeasible
@@ -156,8 +156,8 @@ class SampleExact:
         one with a *predicted cut*: its cut at the last answer — still in the solution
         buffer — evaluated at this step's point. The last answer is within O(dt) of this one,
         so the first solve starts next to the exact set instead of wherever the plain row lets
-        it run (measured on a concave ρ between two nearly opposite rows: without it the first
-        answer ran to |k̇| ≈ 12 and six rounds did not bring it back).
+        it run (on a concave ρ between two nearly opposite rows, without it the first answer
+        runs to |k̇| ≈ 12 and six rounds do not bring it back; docs/design.md §5).
         """
         self.rounds = 0
         if self._used:

@@ -1,4 +1,4 @@
-"""Exact-SDP reference for LMI parameter constraints (paper eq. 25; design §4) — never the hot path.
+"""Exact-SDP reference for LMI parameter constraints (eq. 25; docs/lmi.md §5): never the hot path.
 
 The same step the cut QP solves, with every LMI imposed as a true semidefinite constraint:
 

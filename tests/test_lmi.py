@@ -1,4 +1,4 @@
-"""The LMI row block: eigen-cuts, refinement and reports (paper eq. 25; design §4).
+"""The LMI row block: eigen-cuts, refinement and reports (paper eq. 25; docs/lmi.md).
 
 Generic in r and in the number of LMIs: random data of size 2–4 for the property tests (the
 numbers an evaluator writes, set directly: tests/lmi_rows.py), and closed loops with LMIs
@@ -138,7 +138,7 @@ def test_converged_refinement_satisfies_the_exact_condition(data, backend) -> No
 def test_repeated_zero_eigenvalue_needs_refinement() -> None:
     """R = 0 and ∂R/∂k = [[0, 1], [1, 0]]: eigen-cuts on eigh's basis impose nothing.
 
-    The exact condition k̇·[[0, 1], [1, 0]] ⪰ 0 forces k̇ = 0 (design §4: with a repeated
+    The exact condition k̇·[[0, 1], [1, 0]] ⪰ 0 forces k̇ = 0 (docs/lmi.md §1: with a repeated
     smallest eigenvalue the cuts of one basis are not enough). Refinement finds both cuts.
     """
     c = DataLmi("Z", np.zeros((2, 2)), np.array([[[0.0, 1.0], [1.0, 0.0]]]))

@@ -1,4 +1,4 @@
-"""Cut QP against the exact SDP (pcbf_rt.sdp; paper eq. 25, design §4).
+"""Cut QP against the exact SDP (pcbf_rt.sdp; paper eq. 25, docs/lmi.md §5, §8).
 
 The SDP solves the same step (same rows, same cost) with each LMI as a true PSD constraint.
 Comparisons run on *sampled* states: parameters taken from closed loops of three settings,

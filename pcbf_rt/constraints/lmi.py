@@ -1,4 +1,4 @@
-"""LMI parameter constraints R(k, t) ⪰ 0 by eigen-decomposition cuts (paper eq. 20–25; design §4).
+"""LMI parameter constraints R(k, t) ⪰ 0 by eigen-decomposition cuts (paper eq. 20–25; docs/lmi.md).
 
 The PCBF-QP condition of an LMI constraint is Ṙ + γ_R R ⪰ 0 (eq. 25), with
 
@@ -114,14 +114,14 @@ class LmiRows(LmiLayout):
         kept cut nearest to it (largest e_j·e_pred, i.e. (ζ_jᵀζ)²); an LMI without a kept cut
         (refinement never needed one) gets none, and no extra row to re-evaluate, nor one
         whose condition did not bind at the last answer (:data:`PREDICT_SLACK`). It never
-        takes a row of its own: a second cut almost parallel to a kept one made DAQP cycle
-        (exit −2, measured in campaigns). So the prediction is not written at all where a
-        second kept cut is also within :data:`MERGE_COS` of it (the kept cuts stand in), and
-        :meth:`refine` overwrites the predicted cut with a refinement cut that close to it
-        (:meth:`_predict_slot`). Any direction gives a cut the exact condition implies, so
-        this only moves the relaxation; it saves most re-solves where an active LMI's null
-        direction turns smoothly (docs/lmi.md §2). Floats only (the slots' directions are
-        kept as ``slot_pq``).
+        takes a row of its own: a second cut almost parallel to a kept one makes DAQP cycle
+        (exit −2) on some steps of randomized campaigns. So the prediction is not written at
+        all where a second kept cut is also within :data:`MERGE_COS` of it (the kept cuts
+        stand in), and :meth:`refine` overwrites the predicted cut with a refinement cut that
+        close to it (:meth:`_predict_slot`). Any direction gives a cut the exact condition
+        implies, so this only moves the relaxation; it saves most re-solves where an active
+        LMI's null direction turns smoothly (docs/lmi.md §2). Floats only (the slots'
+        directions are kept as ``slot_pq``).
         """
         Zf, C = self._Zf, self._C
         slack = PREDICT_SLACK * self.tol
@@ -243,9 +243,9 @@ class LmiRows(LmiLayout):
         """The slot for a predicting LMI's new cut (p, q); keeps ``slot_pq`` up to date.
 
         A cut almost parallel to this step's predicted cut (e·e_pred > :data:`MERGE_COS`)
-        overwrites it instead of taking a row next to it: DAQP cycled (exit −2) on the nearly
-        parallel pair, the predicted cut within a few 1e-5 rad of the refinement cut, in 46 of
-        5,000 campaign runs (docs/lmi.md §2). The refinement cut is the exact condition's own
+        overwrites it instead of taking a row next to it: DAQP can cycle (exit −2) on the
+        nearly parallel pair, the predicted cut within a few 1e-5 rad of the refinement cut
+        (docs/lmi.md §2). The refinement cut is the exact condition's own
         direction at the answer, the predicted one a guess, so nothing the exact answer needs
         is lost; the refinement's criterion is unchanged.
         """

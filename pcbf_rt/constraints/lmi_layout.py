@@ -1,4 +1,4 @@
-"""The LMI row block's compile-time layout: rows, stacked buffers and per-LMI views (design §4).
+"""The LMI row block's compile-time layout: rows, stacked buffers and per-LMI views (docs/lmi.md).
 
 :class:`LmiLayout` validates the settings, declares the rows' pattern and allocates every
 buffer the per-step work of :class:`pcbf_rt.constraints.lmi.LmiRows` (its subclass) touches:

@@ -1,4 +1,4 @@
-"""Matrix constraints R(k, t) ⪰ 0 of the callable front end (paper eq. 20–25; design §4).
+"""Matrix constraints R(k, t) ⪰ 0 of the callable front end (paper eq. 20–25; docs/lmi.md).
 
 :class:`MatrixConstraint` is what a callable model implements (R and its derivatives written in
 place); :class:`LmiConstraint` wraps user callables. The LMI block

@@ -20,7 +20,7 @@ R3 ⪰ 0 ⇔ 2b (P⁻¹)₁₁ ≤ 1, i.e. the ellipse's x1-extent √(2b (P⁻�
 
 Sampled-data barrier row (design §3, §5). The published row (eq. 9) is a continuous-time
 condition; at x = 0 it does not see u at all (∂h/∂x = 0), so one held step of u = 1 already
-drives h = b − ½dt²·P22 < 0 when b = 1e-6 (measured: h down to −1.4e-3 at dt = 1e-2). The row
+drives h = b − ½dt²·P22 < 0 when b = 1e-6 (h falls to −1.4e-3 at dt = 1e-2). The row
 used here is a *sufficient condition for h⁺ ≥ h − dt·α(h)* under zero-order hold of u and the
 Euler step k⁺ = k + dt·k̇. The plant step is exact: x⁺ = a + f·u with a = (x1 + dt·x2, x2) and
 f = (½dt², dt). With P⁺ = P + dt·Ṗ,
@@ -29,14 +29,14 @@ f = (½dt², dt). With P⁺ = P + dt·Ṗ,
 
 and three bounds make it linear in z = (u, k̇): (i) −½u²fᵀP⁺f ≥ −½ū²fᵀP⁺f (u² ≤ ū², and
 fᵀP⁺f ≥ 0 because the guard keeps R3(k⁺) ⪰ 0); (ii) the bilinear −dt·u·aᵀṖf ≥ −dt·ū·κ·Σ_l
-|aᵀE_l f| under the rate limit |Ṗ_l| ≤ κ (:class:`RateLimit`, hard rows that k̇ = 0 always
+|aᵀE_l f| under the rate limit |Ṗ_l| ≤ κ (hard rows ``rate_P11`` … that k̇ = 0 always
 satisfies); (iii) the rest is exactly linear. Dividing by dt, the row is
 
     ḃ − ½Σ_l Ṗ_l (aᵀE_l a + ū² fᵀE_l f) − u·aᵀPf/dt
         ≥ (h − b − dt·α(h) + ½aᵀPa + ½ū²fᵀPf)/dt + ū·κ·Σ_l |aᵀE_l f|,
 
-which tends to eq. 9 as dt → 0. One row (not one per sign of aᵀṖf): near-duplicate rows broke
-OSQP's polishing and DAQP's active set in measurements (``docs/lmi.md``). With
+which tends to eq. 9 as dt → 0. One row (not one per sign of aᵀṖf): near-duplicate rows break
+OSQP's polishing and DAQP's active set (``docs/lmi.md`` §3). With
 ``sampled=False`` the barrier gets the default row of eq. 9 instead, made sample-exact by the
 library's one-step check (docs/design.md §5).
 
