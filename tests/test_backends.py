@@ -22,8 +22,8 @@ from pcbf_rt.constraints.inputs import InputPolytope, InputRows
 from pcbf_rt.models import acc
 
 # 1e-5 is the agreement every backend must reach. PIQP (interior point) stops short of
-# a bound that u_ref sits on exactly; with the duality-gap check its worst measured gap on
-# these replays is below 1e-6, so it meets the same target.
+# a bound that u_ref sits on exactly; with the duality-gap check its worst gap on these
+# replays stays below 1e-6, so it meets the same target.
 AGREE = 1e-5
 
 
@@ -98,10 +98,10 @@ def test_qpsolvers_backend_matches_daqp(name: str) -> None:
 def test_daqp_inexact_optimum_is_accepted_through_the_row_check() -> None:
     """A recorded slack relaxation (44 variables, 78 rows: the §4.2 example with μ = 0.001 at
     dt = 1e-3, the step where OSQP's answer missed an LMI cut) on which DAQP 0.11 cycles and
-    returns exit flag 4, DAQP_EXIT_OPTIMAL_INEXACT. Mapped to an error before, it made the
-    relaxation fail (InfeasibleError). The backend now accepts it because its answer holds
-    every row to verify_tol, and the point is the optimum: cost within 1e-4 (relative) of
-    Clarabel's interior-point answer (measured 9e-6 — DAQP stops at the rounding level after
+    returns exit flag 4, DAQP_EXIT_OPTIMAL_INEXACT. Treated as an error it would make the
+    relaxation fail (InfeasibleError); the backend accepts it because its answer holds every
+    row to verify_tol, and the point is the optimum: cost within 1e-4 (relative) of
+    Clarabel's interior-point answer (9e-6 on this QP: DAQP stops at the rounding level after
     cycling, Clarabel at a 1e-8 gap)."""
     import qpsolvers
 
@@ -129,11 +129,11 @@ def test_daqp_inexact_optimum_is_accepted_through_the_row_check() -> None:
 
 
 def test_piqp_accepts_an_iteration_limited_answer_that_meets_its_usual_tolerances() -> None:
-    """A recorded adaptive-cruise QP at a degenerate standstill (campaign seed 7, run 214: the
-    follower stopped on the leader's stopping point, h0 = ρ1 = v = 0), on which PIQP's duality
+    """A recorded adaptive-cruise QP at a degenerate standstill (a case of a randomized sweep:
+    the follower stopped on the leader's stopping point, h0 = ρ1 = v = 0), on which PIQP's duality
     gap stalls at 2–10e-12 above the backend's 1e-12 target for all 250 iterations. The
     iterate meets PIQP's default tolerances (1e-8) in primal and dual residual and gap and is
-    DAQP's answer to 1e-12 (measured 2.3e-13), so it is accepted; with a budget too small to
+    DAQP's answer to 1e-12 (2.3e-13 on this QP), so it is accepted; with a budget too small to
     converge it is not."""
     import daqp
 

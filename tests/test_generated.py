@@ -58,8 +58,8 @@ def test_the_command_line_writes_a_summary_and_exits_0(tmp_path) -> None:
 @pytest.mark.long
 def test_long_campaign_of_user_problems() -> None:
     """2,000 seeded runs (≈ 3 minutes on two workers). At least 95 % stay safe at every
-    sample: the others meet an infeasible step first (measured 2–4 % on seeds 1–3, double
-    integrators closing on the obstacle faster than their α lets the barrier fall)."""
+    sample: the others meet an infeasible step first (a few per cent, docs/design.md §5:
+    double integrators closing on the obstacle faster than their α lets the barrier fall)."""
     out = campaign(2000, seed=0, workers=2)
     s = out["summary"]
     print(json.dumps(s))

@@ -98,7 +98,7 @@ def test_no_prediction_for_an_lmi_refinement_never_cut() -> None:
 
 def test_prediction_replaces_the_kept_cut_nearest_to_it() -> None:
     """A predicted direction almost parallel to a kept cut would make a nearly duplicate row
-    (DAQP cycled on them, exit −2, in campaigns): it replaces the kept cut nearest to it,
+    (DAQP can cycle on them, exit −2): it replaces the kept cut nearest to it,
     by (ζ_jᵀζ)², and leaves the others."""
     block = _block(np.eye(2), np.zeros((1, 2, 2)), n_refine=3, predict=True)
     s = block._states[0]
@@ -134,10 +134,10 @@ def test_first_prediction_repeats_the_last_direction_and_reset_forgets_it() -> N
 
 
 def test_prediction_halves_the_solves_of_the_4_2_replay_with_the_same_exact_condition() -> None:
-    """On the §4.2 replay (500 steps) the predicted cut removes most re-solves (measured 2.04
-    → 1.04 solves per step; asserted: ≤ 1.2 against ≥ 1.8) while every answer kept still
-    satisfies the exact LMI condition λ_min(Ṙ + γ_R R) ≥ −tol, every step optimal, and DAQP
-    never restarts cold."""
+    """On the §4.2 replay (500 steps) the predicted cut removes most re-solves (about 1.05
+    solves per step against 2.04 without, docs/lmi.md §2; asserted: ≤ 1.2 against ≥ 1.8)
+    while every answer kept still satisfies the exact LMI condition λ_min(Ṙ + γ_R R) ≥ −tol,
+    every step optimal, and DAQP never restarts cold."""
     solves = {}
     for predict in (True, False):
         flt, recs = _lmi_replay(predict, lmi.reference().value)
@@ -162,8 +162,8 @@ def _fixed_block(theta: float, n_refine: int = 3) -> LmiRows:
 
 def test_refinement_cut_almost_parallel_to_the_predicted_cut_overwrites_it() -> None:
     """A refinement cut within 1e-3 rad (MERGE_COS) of the step's predicted cut takes the
-    predicted cut's slot instead of a row next to it (DAQP cycled, exit −2, on such pairs in
-    the seed-71 campaign, docs/lmi.md §2); a cut far from it takes a free slot as before."""
+    predicted cut's slot instead of a row next to it (DAQP can cycle, exit −2, on such pairs,
+    docs/lmi.md §2); a cut far from it takes a free slot as usual."""
     from pcbf_rt.constraints.lmi import MERGE_COS
 
     assert math.isclose(math.acos(MERGE_COS), 1e-3, rel_tol=1e-9)
@@ -194,8 +194,8 @@ def test_refinement_cut_almost_parallel_to_the_predicted_cut_overwrites_it() -> 
 
 def test_prediction_is_skipped_where_two_kept_cuts_already_surround_it() -> None:
     """Two kept cuts within 1e-3 rad of the predicted direction: it replaces neither (it
-    would land a few 1e-5 rad from the other one — the pair DAQP cycled on in the seed-71
-    campaign, run 4860); the kept cuts stand in for it and the step has no predicted slot."""
+    would land a few 1e-5 rad from the other one, a pair DAQP can cycle on; docs/lmi.md §2);
+    the kept cuts stand in for it and the step has no predicted slot."""
     block = _fixed_block(0.0, n_refine=3)
     s = block._states[0]
     _keep(block, [0.3 + 1.5e-5, 0.3 - 2e-5, 1.2])
@@ -205,11 +205,12 @@ def test_prediction_is_skipped_where_two_kept_cuts_already_surround_it() -> None
     assert np.array_equal(block._Z, before) and s.pred_slot == -1
 
 
-def test_seed_71_campaign_run_4860_solves_every_step_with_the_prediction() -> None:
-    """The LMI campaign (seed 71) run 4860 with the predicted cut: DAQP cycled (exit −2) on
-    two steps near t = 2.47 s, which the slack relaxation then answered, before the rules
-    above; now every step is optimal, the exact condition holds to tol at every kept answer,
-    and DAQP never restarts cold."""
+def test_a_reference_that_pairs_nearly_parallel_cuts_solves_every_step() -> None:
+    """A randomized LMI case (one tone, offset −1.99) whose kept cuts end 5e-5 rad apart
+    after the prediction near t = 2.47 s: without the two rules above DAQP cycles (exit −2)
+    on two steps there and the slack relaxation answers them (docs/lmi.md §2). With them
+    every step is optimal, the exact condition holds to tol at every kept answer, and DAQP
+    never restarts cold."""
     from pcbf_rt.signals import SinusoidSum
 
     ref = SinusoidSum(-1.9907958030734147, (0.4576726188917346,), (5.534008131313392,),

@@ -270,8 +270,8 @@ def test_published_row_goes_negative_unless_made_sample_exact() -> None:
 def test_tracking_sensitivity_to_mu_and_gamma() -> None:
     """RMS(u − clip(u_ref)) over a (μ, γ_h = γ_R) grid at dt = 1e-2 (numbers in docs/lmi.md).
 
-    Every setting is safe; the default is within 5 % of the best RMS of the grid (measured
-    2.6 %: γ = 10 tracks slightly better but runs λ_min 5× closer to the cone); tracking is
+    Every setting is safe; the default is within 5 % of the best RMS of the grid (2.6 %,
+    docs/lmi.md §6: γ = 10 tracks slightly better but runs λ_min 5× closer to the cone); tracking is
     sensitive to μ (a small μ grows the ellipse fast, the state reaches |x1| ≈ 1 and must then
     brake against u_ref), much less to γ at the default μ.
     """

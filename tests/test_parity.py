@@ -1,10 +1,10 @@
 """The shipped scenarios replay the recorded reference trajectories (tests/data).
 
 The reference holds, for every shipped config at dt = 0.01 and 0.001, the filtered input of
-every step and the parameter at every 10th sample, recorded from the hand-built filter that
-preceded the symbolic models. The symbolic versions must reproduce them to 1e-9 in u (and k):
+every step and the parameter at every 10th sample, recorded from a hand-built filter written
+without the symbolic front end. The symbolic models must reproduce them to 1e-9 in u (and k):
 the models are the same maths, so what is left is rounding, which stays orders of magnitude
-below that over a whole replay (measured: ≤ 6.5e-10 on the adaptive cruise, 0 on the LMI).
+below that over a whole replay (≤ 6.5e-10 on the adaptive cruise, 0 on the LMI).
 """
 
 from __future__ import annotations

@@ -12,8 +12,8 @@ from pcbf_rt.relax import SlackQP
 
 
 # DAQP is the fallback solver. The iterative backends are not used for it: cold on this
-# degenerate QP, OSQP and ProxSuite failed on 4 % and 3 % of sampled steps and PIQP hit its
-# iteration limit on some (measured on this replay).
+# degenerate QP, OSQP and ProxSuite fail on 4 % and 3 % of the sampled steps of this replay
+# and PIQP hits its iteration limit on some.
 @pytest.mark.parametrize("backend", ["daqp"])
 def test_slack_is_zero_on_feasible_steps(backend: str) -> None:
     sc = acc.SCENARIOS["sudden_stop"]

@@ -67,9 +67,9 @@ def test_three_sdp_solvers_agree(make) -> None:
 
     What the solvers certify is the objective: Clarabel stops at gaps ≤ 1e-9 (absolute and
     relative) with residuals ≤ 1e-9, so two Clarabel answers agree in ½zᵀPz + qᵀz to
-    1e-8·(1 + |f|) (measured ≤ 3e-10). The minimiser follows from strong convexity: a point
+    1e-8·(1 + |f|) (≤ 3e-10 on these steps). The minimiser follows from strong convexity: a point
     ε-suboptimal in f lies within √(2ε/λ_min(P)) of z*, so two answers lie within
-    2√(2ε/λ_min(P)) with ε = 2e-9·(1 + |f|) (measured |Δu| ≤ 1.1e-6, ‖Δz‖ ≤ 1.8e-5 against a
+    2√(2ε/λ_min(P)) with ε = 2e-9·(1 + |f|) (here |Δu| ≤ 1.1e-6, ‖Δz‖ ≤ 1.8e-5 against a
     bound ≈ 2e-4; u alone is not certified tighter, a 1e-6 bound on it failed at 1.02e-6).
     SCS (first order, eps 1e-9) agrees to 1e-4 in u. The 3×3 case pins the PSD-triangle
     order of the native interface for r > 2.
@@ -97,7 +97,7 @@ def test_refinement_shrinks_the_gap_to_the_sdp_on_sampled_states(backend: str) -
     """max |u_cut − u_SDP| over sampled states, with 0, 1, 3 and 10 refinement rows
     (default tol) and converged refinement (60 rows, tol 1e-8).
 
-    Measured (docs/lmi.md): 2.6e-2, 7.2e-3, 3.6e-4, 2.0e-5 and 5.7e-7. Asserted: the gap is
+    The values (docs/lmi.md §8): 2.6e-2, 7.2e-3, 3.6e-4, 2.0e-5 and 5.7e-7. Asserted: the gap is
     bounded (< 0.1) without refinement, shrinks round by round, and with converged refinement
     is ≤ 2e-6 — the cut solution is then the optimum of the SDP with M_i ⪰ −1e-8·I, whose
     distance to the exact optimum is ≤ √(2·gap) in the P-norm (checked below), and the gap is
@@ -107,7 +107,7 @@ def test_refinement_shrinks_the_gap_to_the_sdp_on_sampled_states(backend: str) -
     sdp = exact_filter(lmi.make_model(), 0.01, solver_options=EXACT)
     states = sampled_states()
     # the bound holds to the solvers' accuracy: exact active-set / interior point 1e-8,
-    # OSQP and ProxSuite (measured 6.4e-7 and 1.8e-7) 2e-6
+    # OSQP and ProxSuite (6.4e-7 and 1.8e-7 here) 2e-6
     slack = 1e-8 if backend in ("daqp", "piqp") else 2e-6
     reference = [solve_step(sdp, *s) for s in states]
     worst = []
@@ -176,10 +176,10 @@ def test_sdp_backend_errors() -> None:
 
 def test_cvxpy_route_accepts_an_inaccurate_answer_that_keeps_every_lmi() -> None:
     """On the default §4.2 replay at dt = 1e-2 cvxpy + Clarabel reports "optimal_inaccurate"
-    on one step (measured; its answer keeps every LMI to ALMOST_TOL). Like Clarabel's own
+    on one step (its answer keeps every LMI to ALMOST_TOL). Like Clarabel's own
     "AlmostSolved" on the native route, the step is accepted, not relaxed: every step is
-    optimal and the closed loop equals the native route's to the solvers' accuracy (measured
-    max |Δu| 1.2e-6; 2.6e-2 when that step was relaxed)."""
+    optimal and the closed loop equals the native route's to the solvers' accuracy (max |Δu|
+    1.2e-6; relaxing that step instead would put it at 2.6e-2)."""
     trajs = {s: simulate(exact_filter(lmi.make_model(), 0.01, solver=s), lmi.X0,
                          lmi.HORIZON, lmi.reference().value)
              for s in ("clarabel", "cvxpy-clarabel")}
