@@ -144,6 +144,41 @@ def test_in_the_sudden_stop_the_follower_stops_delta_behind_the_leader() -> None
     assert traj.x[-1, 1] == pytest.approx(0.0, abs=1e-6)
 
 
+def _phi1(traj: Trajectory) -> np.ndarray:
+    """φ1 = −x2 + α1(k − x1) at every sample (the example's a = 2, ε = 0.1)."""
+    h = traj.k[:, 0] - traj.x[:, 0]
+    return -traj.x[:, 1] + np.where(h >= 0, np.sqrt(2.0 * np.maximum(h, 0.0) + 0.01) - 0.1,
+                                    10.0 * h)
+
+
+def test_the_one_step_check_keeps_the_intermediate_level_at_samples() -> None:
+    """Without the one-step check the continuous-time chain rows let φ1 dip below 0 by O(dt)
+    on the wavy leader (measured −1.7e-3 at dt = 0.01; asserted below −1e-4); with it (the
+    default) φ1 ≥ −1e-9 at every sample of all three scenarios (SAFE_TOL)."""
+    raw = tomllib.loads(CONFIGS["wavy_leader"].read_text())
+    raw["filter"]["sample_exact"] = False
+    unchecked = parse(raw).run()
+    assert set(unchecked.status[:-1]) == {"optimal"}
+    assert _phi1(unchecked).min() < -1e-4
+    for name in CONFIGS:
+        assert _phi1(_run(name)[1]).min() >= -SAFE_TOL, name
+
+
+def test_the_documented_example_code_runs_the_sudden_stop() -> None:
+    """The Python block of docs/hocbf.md is the sudden-stop model written by hand: every step
+    optimal and the same trajectory as the shipped model to 1e-9 (α1 written without its
+    continuation below 0, which no sample reaches; measured 1e-13)."""
+    text = (ROOT / "docs" / "hocbf.md").read_text(encoding="utf-8")
+    code = text.split("```python\n", 1)[1].split("```", 1)[0]
+    ns: dict[str, object] = {}
+    exec(compile(code, "docs/hocbf.md", "exec"), ns)  # the documented code, as a user runs it
+    traj = ns["traj"]
+    assert isinstance(traj, Trajectory)
+    assert set(traj.status[:-1]) == {"optimal"}
+    _, ref = _run("sudden_stop")
+    np.testing.assert_allclose(traj.x, ref.x, rtol=0, atol=1e-9)
+
+
 def _same_records(a: object, b: object) -> None:
     for name in ("status", "qp_status", "h", "iterations", "solves", "guard_scale", "error",
                  "safe", "rounds"):
