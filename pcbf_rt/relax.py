@@ -9,9 +9,9 @@ For w larger than the largest multiplier of the soft rows the penalty is exact: 
 solution has s = 0 and equals the PCBF-QP solution whenever the PCBF-QP is feasible. The
 quadratic term keeps the Hessian positive definite (DAQP needs it) without affecting exactness,
 because ∂(½ε s²)/∂s = 0 at s = 0: the optimality condition for s_i = 0 is λ_i ≤ w whatever ε.
-So ε = 1 keeps the QP well scaled (a first version with ε = 1e-6, w = 1e6 made every backend
-fail on it). Multipliers of the adaptive-cruise rows reach ≈ 4/dt near a stop (the h0/ρ1
-rows meet at an angle ≈ dt), so w = 1e5 covers dt ≥ 1e-4. It is compiled once, next to the
+So ε = 1 keeps the QP well scaled (with ε = 1e-6 and w = 1e6 every backend fails on it).
+Multipliers of the adaptive-cruise rows reach ≈ 4/dt near a stop (the h0/ρ1 rows meet at an
+angle ≈ dt), so w = 1e5 covers dt ≥ 1e-4. It is compiled once, next to the
 main QP, and only solved (cold) on steps where the main QP fails.
 
 The parameter constraints' rows weigh ``RHO_PRIORITY`` times more: a ρ row alone can always be

@@ -335,7 +335,8 @@ def exact_filter(problem: Any, dt: float = 0.01, *, solver: str = "clarabel",
 
     Same rows, guard, records and stepper as the cut filter; the backend is an
     :class:`SdpBackend` and refinement is off (the LMIs are exact). The slack fallback
-    still relaxes the cut QP. Reference use only: ≈ 0.2 ms (Clarabel) to 4 ms (cvxpy) a step.
+    still relaxes the cut QP. Reference use only: a step costs several times (Clarabel) to
+    dozens of times (cvxpy) the cut QP's (docs/lmi.md §5).
 
     Args:
         problem: A symbolic model or callable problem with at least one LMI.

@@ -243,7 +243,7 @@ def test_sym_eig_matches_lapack(seed: int, r: int) -> None:
 
 
 # --------------------------------------------------------------------------------------------
-# A 3×3 design of our own: the triple integrator with the three LMIs of §4.2 in S³.
+# A 3×3 extension not in the paper: the triple integrator with the three LMIs of §4.2 in S³.
 A3 = np.diag([1.0, 1.0], 1)
 B3 = np.array([[0.0], [0.0], [1.0]])
 

@@ -1,6 +1,6 @@
 """Sample-exact rows without hand margins (pcbf_rt.sampled; docs/design.md §5).
 
-The regression case is the unicycle of examples/unicycle.py: a look-ahead point kept out of a
+The test case is the unicycle of examples/unicycle.py: a look-ahead point kept out of a
 disk that must cover an orbiting obstacle (a time-varying ρ with ∂ρ/∂t of both signs). Without
 a hand-derived margin the continuous-time rows lose both h and ρ at a fixed step; the one-step
 check keeps both at every sample. The tolerances below follow from the check's own: a row is
