@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from pcbf_rt.config_schema import LEADER, REFERENCE, TOL
-from pcbf_rt.models import acc, hocbf, lmi
+from pcbf_rt.models import acc, hocbf, lmi, rover_spec
 from pcbf_rt.models.registry import Limits, ModelSpec, Params, Signals, signal_of
 from pcbf_rt.schema import Boolean, Integer, Key, Matrix, Number, Table
 from pcbf_rt.signals import leader_is_monotone
@@ -151,5 +151,5 @@ LMI = ModelSpec(
 
 
 MODELS: dict[str, ModelSpec] = {spec.name: spec for spec in (ACC, ACC_CAUSAL, LMI,
-                                                               hocbf.SPEC)}
+                                                               hocbf.SPEC, rover_spec.ROVER)}
 """All built-in models by name."""
