@@ -9,8 +9,8 @@
 
 Parameter packing (``PARAM_NAMES``, :meth:`pcbf_rt.symbolic.Model.param_symmetric` and
 ``param_matrix``): k = (b, P11, P12, P22, K1, K2) — b, the free upper-triangle entries of P
-(P12 is both off-diagonal entries) and K = [K1, K2]. R1–R3 are written as the matrix
-expressions above; their derivatives ∂R/∂k_l come from the symbolic front end.
+(P12 is both off-diagonal entries) and K = [K1, K2]. R1–R3 are written entry by entry
+from the expressions above; their derivatives ∂R/∂k_l come from the symbolic front end.
 k(0) = (b0, P, K) with P, K from LQR for the weights
 (Q, R) (default Q = I, R = 1: P = [[√3, 1], [1, √3]], K = [1, √3]); P solves the Riccati
 equation AᵀP + PA − PBR⁻¹BᵀP + Q = 0 so R1(k0) = Q + KᵀRK ≻ 0.
