@@ -11,8 +11,9 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
-PACKAGES = ("pcbf_rt", "numpy", "scipy", "daqp", "osqp", "proxsuite", "piqp", "qpsolvers",
-            "quadprog", "clarabel", "cvxpy", "scs", "highspy", "ecos")
+PACKAGES = ("pcbf_rt", "numpy", "scipy", "casadi", "daqp", "osqp", "proxsuite", "piqp",
+            "qpsolvers", "quadprog", "clarabel", "cvxpy", "scs", "highspy", "ecos", "cbfpy",
+            "jax", "jaxlib")
 """Packages whose installed versions are recorded (``null`` when not installed)."""
 ENV_VARS = ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
             "MKL_NUM_THREADS", "OSQP_ALGEBRA_BACKEND", "PYTHONHASHSEED")
