@@ -233,7 +233,7 @@ class Model:
 
         A piece of relative degree r > 1 (u appears first in its r-th time derivative) gets
         the high-order chain φ_0 = h, φ_j = L_f φ_{j−1} + ∂φ_{j−1}/∂t + α_j(φ_{j−1}) and one
-        row per level (docs/design.md §8): φ_j + ∂φ_{j−1}/∂k·k̇ ≥ 0 for j = 1..r−1, and the
+        row per level (docs/hocbf.md §1): φ_j + ∂φ_{j−1}/∂k·k̇ ≥ 0 for j = 1..r−1, and the
         rate row of φ_{r−1} with the model's α.
 
         Args:
