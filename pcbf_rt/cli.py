@@ -4,6 +4,7 @@
     pcbf-rt list
     pcbf-rt check CONFIG... [--quiet]
     pcbf-rt bench [--scenario NAME...] [--method NAME...] [--repeat N] [--quick] [--pin CPU] ...
+    pcbf-rt export CONFIG --out DIR
 
 Exit codes: 0 every scenario ran and no safety limit was violated (``check``: all valid);
 1 a run completed with violations, or failed at run time; 2 usage or config error. Errors are
@@ -340,6 +341,23 @@ def cmd_sweep(args: argparse.Namespace, out: IO[str], err: IO[str]) -> int:
     return run_sweep(args, out, err)
 
 
+def cmd_export(args: argparse.Namespace, out: IO[str], err: IO[str]) -> int:
+    """``pcbf-rt export``: write a config's filter as a standalone C library (docs/export.md)."""
+    scenarios = _load_all([args.config], err)
+    if scenarios is None:
+        return EXIT_USAGE
+    from pcbf_rt.native.export import ExportError, export
+
+    try:
+        done = export(scenarios[0], Path(args.out))
+    except ExportError as exc:
+        raise UsageError(f"{scenarios[0].source}: cannot export: {exc}") from None
+    note = f" ({done.note})" if done.note else ""
+    print(f"{done.scenario}: wrote {len(done.files)} files to {_shown(done.directory)}{note}; "
+          f"build with: make -C {_shown(done.directory)} DAQP_DIR=<daqp sources>", file=out)
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (subcommands replay, list, check)."""
     parser = _Parser(prog=PROG, description="Replay PCBF-QP safety-filter scenarios from TOML "
@@ -388,6 +406,13 @@ def build_parser() -> argparse.ArgumentParser:
                            "random draws, on a Dask cluster (see docs/sweeps.md)")
     sweep_arguments(sweep)
     sweep.set_defaults(run=cmd_sweep)
+
+    export = sub.add_parser("export", help="write a config's filter as a standalone C library "
+                            "with a replay program (see docs/export.md)")
+    export.add_argument("config", metavar="CONFIG",
+                        help="config file, or the name of a shipped config")
+    export.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    export.set_defaults(run=cmd_export)
     return parser
 
 
@@ -411,7 +436,7 @@ def main(argv: Sequence[str] | None = None, out: IO[str] | None = None,
         run: Callable[[argparse.Namespace, IO[str], IO[str]], int] | None = getattr(
             args, "run", None)
         if run is None:
-            raise UsageError(f"choose a command: replay, check, list, bench or sweep "
+            raise UsageError(f"choose a command: replay, check, list, bench, sweep or export "
                              f"(see {PROG} --help)")
         with warnings.catch_warnings():
             # the engine and why land in summary.json; stderr keeps one line per error

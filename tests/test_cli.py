@@ -329,7 +329,7 @@ def test_bad_config_is_one_line_naming_file_key_value_and_allowed(bad_runs, case
     (["replay", "no_such_config.toml"], "no_such_config.toml: no such config file"),
     (["replay", "acc_sudden_stop", "--frobnicate"], "unrecognized arguments: --frobnicate"),
     (["replay"], "the following arguments are required: CONFIG"),
-    ([], "choose a command: replay, check, list, bench or sweep"),
+    ([], "choose a command: replay, check, list, bench, sweep or export"),
     (["bogus"], "invalid choice: 'bogus'"),
     (["check", "acc_sudden_stop", "no_such.toml"], "no_such.toml: no such config file"),
 ])
