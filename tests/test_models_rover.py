@@ -13,9 +13,11 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import casadi as ca
@@ -158,11 +160,24 @@ def test_rho_set_is_c_minus_the_support_function_and_sigma_bounds_the_set(
         assert (inside[V <= b] @ n).max() <= sigma + 1e-12
 
 
-def test_a_bad_obstacle_list_is_one_config_error_line_from_the_cli(tmp_path: Path) -> None:
-    text = CONFIG.read_text().replace("seed = 7\n", "seed = 7\nobstacles = [[3.0, 0.5], "
-                                      "[4.0, 1.0, 2.0]]\n")
+def _unit_normal_broken(text: str) -> str:
+    k = list(load(CONFIG).k0)
+    k[5:7] = [1.0, 0.5]
+    return text.replace("x = [0.0, 0.0, 0.0, 0.0]", f"x = [0.0, 0.0, 0.0, 0.0]\nk = {k}", 1)
+
+
+@pytest.mark.parametrize(("edit", "want"), [
+    (lambda text: text.replace("seed = 7\n", "seed = 7\nobstacles = [[3.0, 0.5], "
+                               "[4.0, 1.0, 2.0]]\n"),
+     r"model\.obstacles = .*: entry 1 has 3 entries; expected an array of \[x, y\] centres"),
+    (_unit_normal_broken, r"k0: \(n1_c, n1_s\) = \(1\.0, 0\.5\) is not a unit vector"),
+], ids=["obstacle_shape", "normal_not_unit"])
+def test_a_bad_config_is_one_error_line_from_the_cli(edit: Callable[[str], str], want: str,
+                                                     tmp_path: Path) -> None:
+    """Through a real ``pcbf-rt check`` process: exit code 2 and one stderr line naming the
+    key or coordinates."""
     bad = tmp_path / "rover_bad.toml"
-    bad.write_text(text)
+    bad.write_text(edit(CONFIG.read_text()))
     env = {**os.environ, "PYTHONPYCACHEPREFIX": str(Path(tempfile.gettempdir())
                                                     / "pcbf_rt_test_pycache")}
     p = subprocess.run([sys.executable, "-m", "pcbf_rt", "check", str(bad)],
@@ -170,8 +185,7 @@ def test_a_bad_obstacle_list_is_one_config_error_line_from_the_cli(tmp_path: Pat
     assert p.returncode == 2, (p.returncode, p.stdout, p.stderr)
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1, p.stderr
-    assert "model.obstacles" in lines[0] and "entry 1 has 3 entries" in lines[0], lines[0]
-    assert "[x, y]" in lines[0]
+    assert re.search(want, lines[0]), lines[0]
 
 
 def test_a_given_field_replaces_the_drawn_one(tmp_path: Path) -> None:
