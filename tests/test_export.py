@@ -49,6 +49,18 @@ ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = sorted((ROOT / "configs").glob("*.toml"))
 CHAOTIC = {"lmi_two_tone"}
 """Scenarios whose closed loop amplifies DAQP's last-bit rounding (module doc)."""
+_TRACE = "the reference input u_ref cannot be written as a CasADi expression"
+REFUSED = {
+    "hocbf_constant_leader": f"{_TRACE}: traced with symbols it gives nan",
+    "hocbf_sudden_stop": f"{_TRACE}: traced with symbols it gives nan",
+    "hocbf_wavy_leader": f"{_TRACE}: traced with symbols it gives nan",
+    "rover_clutter": f"{_TRACE} (AttributeError: 'SX' object has no attribute 'copy')",
+}
+"""Shipped configs the export refuses, and the start of why (docs/export.md): the hocbf
+speed controller takes float(x[1]), the rover's go-to-goal law is NumPy code. A config that
+starts to export fails test_the_shipped_configs_that_are_refused_say_why until it leaves
+this table; a new config that is refused fails the replay tests with its refusal."""
+EXPORTED = [p for p in SHIPPED if p.stem not in REFUSED]
 TOL = 1e-9
 JOBS = "-j2"
 
@@ -178,7 +190,7 @@ def exports(request: pytest.FixtureRequest, daqp_dir: Path, references: Path,
     """Every shipped config exported and built (``make``), by scenario name, or why its export
     was refused; the reference replays run meanwhile on the other core (the export solves
     with DAQP: ``--backend daqp``)."""
-    replay = subprocess.Popen([sys.executable, "-m", "pcbf_rt", "replay", *map(str, SHIPPED),
+    replay = subprocess.Popen([sys.executable, "-m", "pcbf_rt", "replay", *map(str, EXPORTED),
                                "--backend", "daqp", "--out", str(references), "--no-plot",
                                "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                               text=True)
@@ -232,7 +244,7 @@ def compare(replay: str, reference: str, exact: bool = True) -> dict[str, float]
     return worst
 
 
-@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", EXPORTED, ids=lambda p: p.stem)
 def test_the_exported_replay_prints_pcbf_rt_replays_csv(path: Path, exports: dict[str, Path | str],
                                                         references: Path) -> None:
     """Built with the libdaqp.a of DAQP's sources; lmi_two_tone: the same safety outcome."""
@@ -246,7 +258,7 @@ def test_the_exported_replay_prints_pcbf_rt_replays_csv(path: Path, exports: dic
         assert max(worst.values()) <= TOL, worst
 
 
-@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", EXPORTED, ids=lambda p: p.stem)
 def test_on_replays_daqp_the_export_prints_replays_csv_bit_for_bit(
         path: Path, exports: dict[str, Path | str], references: Path) -> None:
     """Linked with the DAQP build ``pcbf-rt replay`` runs, every scenario (module doc)."""
@@ -258,6 +270,21 @@ def test_on_replays_daqp_the_export_prints_replays_csv_bit_for_bit(
     worst = compare(run.stdout, (references / path.stem / "trajectory.csv").read_text())
     print(f"{path.stem} (wheel's DAQP): max difference {max(worst.values()):.3g}")
     assert max(worst.values()) <= TOL, worst
+
+
+def test_the_shipped_configs_that_are_refused_say_why(exports: dict[str, Path | str],
+                                                      tmp_path: Path) -> None:
+    """Exactly the configs of REFUSED are refused, each saying why; through the CLI in one
+    line with exit 2 (one of them)."""
+    refused = {name: why for name, why in exports.items() if isinstance(why, str)}
+    assert set(refused) == set(REFUSED), refused
+    for name, why in refused.items():
+        assert why.startswith(f"{name}.toml: cannot export: {REFUSED[name]}"), why
+    name = sorted(REFUSED)[0]
+    run = _cli(["export", name, "--out", str(tmp_path / "out")])
+    assert run.returncode == 2 and run.stdout == "" and run.stderr.count("\n") == 1, run
+    assert f"cannot export: {REFUSED[name]}" in run.stderr, run.stderr
+    assert not (tmp_path / "out").exists()
 
 
 USER_MODELS = textwrap.dedent("""\
