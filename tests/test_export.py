@@ -583,3 +583,23 @@ def test_relaxed_and_unsafe_steps_run_in_c_as_in_python(
     worst = compare(run.stdout, reference)
     print(f"jumping: max difference {max(worst.values()):.3g}")
     assert max(worst.values()) <= TOL, worst
+    # infeasible = "raise": the first relaxed step of the run above is refused in C (exit 1,
+    # no row for it) at the time Python's replay fails; the rows before it are the same
+    cfg.write_text(cfg.read_text() + '\n[filter]\ninfeasible = "raise"\n')
+    first = next(r[0] for r in _csv(reference)[1] if r[-2] == "relaxed")
+    py = subprocess.run([sys.executable, "-m", "pcbf_rt", "replay", str(cfg), "--out",
+                         str(tmp_path / "py_raise"), "--no-plot", "--quiet"], env=env,
+                        capture_output=True, text=True, timeout=600)
+    assert py.returncode == 1 and f"PCBF-QP not solved at t={first} " in py.stderr, py.stderr
+    export(load(cfg), tmp_path / "c_raise")
+    _build(tmp_path / "c_raise", daqp_dir, daqp_lib)
+    raised = subprocess.run([str(tmp_path / "c_raise" / "replay")], capture_output=True,
+                            text=True, timeout=600)
+    assert raised.returncode == 1
+    assert raised.stderr.startswith(f"replay: the step at t = {first} was refused: "
+                                    "infeasible\n"), raised.stderr
+    head, rows = _csv(raised.stdout)
+    ref_head, ref_rows = _csv(reference)
+    assert head == ref_head and rows[-1][0] != first
+    assert [r[:-1] for r in rows] == [r[:-1] for r in ref_rows[:len(rows)]]  # but solve_us
+    assert ref_rows[len(rows)][0] == first

@@ -9,7 +9,7 @@
  * to run.
  *
  * Usage: replay [STEPS]   (STEPS: stop after that many steps, without the final row)
- * Exit code 0, or 1 (with one line on stderr) if a step is refused. At the end one line on
+ * Exit code 0, or 1 (with one line on stderr, and no row for that step) if a step is refused. At the end one line on
  * stderr gives the wall time of pcbf_filter_step calls (median, 99th percentile, largest).
  */
 #include <math.h>
@@ -63,15 +63,15 @@ static void put_step_times(long n) {
 
 /* v as Python's repr writes it: the fewest digits that read back as v, positional for
  * exponents in [-4, 16), scientific otherwise; "nan", "inf", "-inf". */
-static void put_num(double v) {
+static void put_num_to(FILE *out, double v) {
     char buf[48];
     int p, e;
     if (v != v) {
-        fputs("nan", stdout);
+        fputs("nan", out);
         return;
     }
     if (isinf(v)) {
-        fputs(v > 0 ? "inf" : "-inf", stdout);
+        fputs(v > 0 ? "inf" : "-inf", out);
         return;
     }
     for (p = 1; p < 17; p++) {
@@ -84,8 +84,10 @@ static void put_num(double v) {
         snprintf(buf, sizeof buf, "%.*f", p - 1 - e > 0 ? p - 1 - e : 0, v);
         if (!strchr(buf, '.')) strcat(buf, ".0");
     }
-    fputs(buf, stdout);
+    fputs(buf, out);
 }
+
+static void put_num(double v) { put_num_to(stdout, v); }
 
 static void put_nums(const double *v, int n) {
     int i;
@@ -98,6 +100,16 @@ static void put_nums(const double *v, int n) {
 static void put_nans(int n) {
     int i;
     for (i = 0; i < n; i++) fputs(",nan", stdout);
+}
+
+/* A row's first columns: t, x, k (before the step), w and the recorded signals. */
+static void put_sample(double t, const double *x, const double *k, const double *w,
+                       const double *sig) {
+    put_num(t);
+    put_nums(x, PCBF_FILTER_NX);
+    put_nums(k, PCBF_FILTER_NK);
+    put_nums(w, PCBF_FILTER_NW);
+    put_nums(sig, PCBF_SCENARIO_NSIGNALS);
 }
 
 #ifdef PCBF_COUNT_MALLOC
@@ -133,13 +145,9 @@ int main(int argc, char **argv) {
         double t = (double)i * PCBF_FILTER_DT;
         pcbf_scenario_inputs(t, x, u_ref, w, sig);
         pcbf_filter_k(f, k);
-        put_num(t);
-        put_nums(x, PCBF_FILTER_NX);
-        put_nums(k, PCBF_FILTER_NK);
-        put_nums(w, PCBF_FILTER_NW);
-        put_nums(sig, PCBF_SCENARIO_NSIGNALS);
         if (i == steps) { /* the final sample: no step, its values at the last k */
             double margin;
+            put_sample(t, x, k, w, sig);
             pcbf_filter_values(f, x, k, t, w, pieces, rho, &margin);
             put_nans(2 * PCBF_FILTER_NU);
             put_nums(pieces, PCBF_FILTER_NPIECES);
@@ -157,12 +165,14 @@ int main(int argc, char **argv) {
         code = pcbf_filter_step(f, x, PCBF_FILTER_NX, u_ref, PCBF_FILTER_NU, t,
                                 PCBF_FILTER_NW ? w : NULL, PCBF_FILTER_NW, &out);
         step_us[taken++] = 1e6 * (seconds() - t0);
-        if (code < 0) {
+        if (code < 0) { /* no row for a refused step */
             fflush(stdout);
-            fprintf(stderr, "replay: step at t=%.17g refused: %s\n", t,
-                    pcbf_filter_status_name(code));
+            fputs("replay: the step at t = ", stderr);
+            put_num_to(stderr, t);
+            fprintf(stderr, " was refused: %s\n", pcbf_filter_status_name(code));
             break;
         }
+        put_sample(t, x, k, w, sig);
         put_nums(u_ref, PCBF_FILTER_NU);
         put_nums(out.u, PCBF_FILTER_NU);
         put_nums(out.pieces, PCBF_FILTER_NPIECES);
