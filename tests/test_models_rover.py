@@ -72,7 +72,9 @@ def test_every_step_is_optimal_and_every_sample_is_outside_every_disc(
     assert run.h.min() >= -1e-6 and run.rho.min() >= -1e-6, (run.h.min(), run.rho.min())
     assert scenario.violations(run) == {"outside_obstacles": 0, "|u|<=1": 0}
     assert np.abs(run.x[:, 2]).max() <= 1.0  # |x3| ≤ √(2 b_max) = 1 on D_h(k)
-    assert max(off_group(SE2, k[1:5]) for k in run.k) <= 1e-12
+    assert max(off_group(SE2, k[1:5]) for k in run.k) <= 1e-12  # q on SE(2)
+    normals = run.k[:, 5:].reshape(len(run.k), 15, 3)[:, :, :2]
+    assert np.abs((normals**2).sum(axis=2) - 1.0).max() <= 1e-12  # every n_j on SO(2)
 
 
 def test_the_goal_is_reached(scenario: Scenario, run: Trajectory) -> None:
