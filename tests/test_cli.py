@@ -13,6 +13,7 @@ import json
 import math
 import os
 import pty
+import re
 import shutil
 import struct
 import subprocess
@@ -39,6 +40,19 @@ LMI_COLUMNS = ["t", "x1", "x2", "b", "P11", "P12", "P22", "K1", "K2", "u_ref", "
                *[f"R{i}.{c}" for i in (1, 2, 3)
                  for c in ("eig0", "eig1", "lambda_min_exact", "rounds")],
                "safe", "status", "solve_us"]
+HOCBF_COLUMNS = ["t", "x1", "x2", "k", "p_f", "u_ref", "u", "stop", "behind_leader", "safe",
+                 "status", "solve_us"]
+_OBSTACLES = range(1, 16)
+ROVER_COLUMNS = ["t", "x1", "x2", "x3", "x4", "b", "q_x", "q_y", "q_c", "q_s",
+                 *[f"{c}{j}{e}" for j in _OBSTACLES for c, e in (("n", "_c"), ("n", "_s"),
+                                                                  ("c", ""))],
+                 "u_ref.u1", "u_ref.u2", "u1", "u2", "h", "b_min", "b_max",
+                 *[f"{c}{j}" for j in _OBSTACLES for c in ("obs", "set")],
+                 "safe", "status", "solve_us"]
+COLUMNS = {"acc": ACC_COLUMNS, "lmi": LMI_COLUMNS, "hocbf_acc": HOCBF_COLUMNS,
+           "rover": ROVER_COLUMNS}
+FIGURES = {"acc": ["fig3.png"], "lmi": ["fig4.png", "fig5.png"],
+           "hocbf_acc": ["timeseries.png"], "rover": ["timeseries.png"]}
 SUMMARY_FIELDS = {"scenario", "description", "config", "model", "backend", "dt", "horizon",
                   "steps", "min_h", "min_pieces", "min_rho", "violations", "unsafe_steps",
                   "unsafe_samples", "status_counts", "max_slack", "guard_backtracks",
@@ -180,7 +194,7 @@ def test_csv_has_the_documented_columns(replayed, path: Path) -> None:
         rows = list(csv.reader(fh))
     header, body = rows[0], rows[1:]
     model = tomllib.loads(path.read_text())["scenario"]["model"]
-    assert header == (ACC_COLUMNS if model == "acc" else LMI_COLUMNS)
+    assert header == COLUMNS[model]
     scenario = config.load(path)
     assert len(body) == scenario.steps + 1
     status = header.index("status")
@@ -189,10 +203,13 @@ def test_csv_has_the_documented_columns(replayed, path: Path) -> None:
     assert values[-1, 0] == pytest.approx(scenario.horizon)
     assert {r[status] for r in body[:-1]} <= {"optimal", "relaxed"}
     assert body[-1][status] == ""
-    assert math.isnan(float(body[-1][header.index("u")]))
+    inputs = [i for i, c in enumerate(header) if c == "u" or (c.startswith("u")
+                                                              and c[1:].isdigit())]
+    assert inputs and all(math.isnan(float(body[-1][i])) for i in inputs)
     doc = (ROOT / "docs" / "cli.md").read_text()
-    for column in header:
-        assert f"`{column}`" in doc or f"`{column.split('.')[-1]}`" in doc, column
+    for column in header:  # per-obstacle columns are documented as `n<j>_c`, `obs<j>`, …
+        forms = {column, column.split(".")[-1], re.sub(r"\d+", "<j>", column)}
+        assert any(f"`{form}`" in doc for form in forms), column
 
 
 def _png_size(path: Path) -> tuple[int, int]:
@@ -206,7 +223,7 @@ def _png_size(path: Path) -> tuple[int, int]:
 def test_figures_are_valid_pngs(replayed, path: Path) -> None:
     out, runs = replayed
     model = tomllib.loads(path.read_text())["scenario"]["model"]
-    names = ["fig3.png"] if model == "acc" else ["fig4.png", "fig5.png"]
+    names = FIGURES[model]
     for name in names:
         png = out / path.stem / name
         assert png.stat().st_size > 10_000

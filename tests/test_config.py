@@ -257,7 +257,8 @@ def test_model_table_defaults_match_make_model(name: str, make, own: set[str]) -
 
 
 def test_registry_names_and_shipped_models() -> None:
-    assert set(registry.names()) == set(MODELS) == {"acc", "acc_causal", "lmi"}
+    assert set(registry.names()) == set(MODELS)
+    assert set(MODELS) >= {"acc", "acc_causal", "lmi", "hocbf_acc"}
     for path in SHIPPED:
         s = config.load(path)
         assert s.layout.state_names and s.layout.param_names

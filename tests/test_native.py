@@ -26,6 +26,7 @@ import pytest
 
 from pcbf_rt import InputError, NativeEngineWarning, ProblemError, SafetyFilter
 from pcbf_rt.config import load
+from pcbf_rt.stepper import _feedback
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / "configs").glob("*.toml"))
@@ -63,7 +64,9 @@ def test_every_shipped_scenario_gives_the_same_records(path: Path) -> None:
     sc = load(path)
     ref = sc.reference()
     steps = min(sc.steps, 1500)
-    py, nat = _lockstep(sc.problem, sc.x0, steps, sc.dt, lambda t, x: ref(t))
+    feedback = _feedback(ref)  # a reference of (t, x), as the stepper calls it
+    py, nat = _lockstep(sc.problem, sc.x0, steps, sc.dt,
+                        lambda t, x: ref(t, x) if feedback else ref(t))
     for a, b in zip(py, nat, strict=True):
         _same(a, b)
 
