@@ -44,8 +44,56 @@ def goal_reference(t: float, x: np.ndarray) -> np.ndarray:
                      np.clip(2.0 * err, -3.0, 3.0)])
 
 
+def figure(traj, path: str) -> None:
+    """Save the closed loop as a PNG.
+
+    Left: the look-ahead point's path, the keep-out disk and the obstacle at a few times.
+    Right: h and ρ over time with their zero line.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
+    x = traj.x
+    look = x[:, :2] + 0.2 * np.column_stack([np.cos(x[:, 2]), np.sin(x[:, 2])])
+    ax.plot(look[:, 0], look[:, 1], lw=1.2, color="C0", label="look-ahead point $p_l$")
+    phi = np.linspace(0.0, 2.0 * math.pi, 200)
+    for i, t in enumerate((2.0, 5.0, 8.5, 14.0)):
+        j = round(t / 0.01)
+        c = 0.8 * np.array([math.cos(0.4 * t), math.sin(0.4 * t)])
+        k = traj.k[j]
+        ax.plot(k[0] + np.cos(phi), k[1] + np.sin(phi), "--", color="C1", lw=0.9,
+                label="keep-out disk (radius 1 at k)" if i == 0 else None)
+        ax.fill(c[0] + 0.5 * np.cos(phi), c[1] + 0.5 * np.sin(phi), color="C3", alpha=0.35,
+                label="obstacle (radius 0.5 at c(t))" if i == 0 else None)
+        ax.plot(*look[j], "o", color="C0", ms=4)
+        ax.annotate(f"t = {t:g} s", look[j], textcoords="offset points", xytext=(4, 6),
+                    fontsize=8)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="lower left", fontsize=8)
+    bx.plot(traj.t, traj.h, label="h [m²]")
+    bx.plot(traj.t, traj.rho[:, 0], label="ρ [m²]")
+    bx.axhline(0.0, color="k", lw=0.8, label="safe-set limit (0)")
+    bx.set_yscale("symlog", linthresh=1e-3)
+    bx.set_ylim(bottom=-1e-3)
+    bx.set_xlabel("t [s]")
+    bx.set_ylabel("value (symlog)")
+    bx.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 if __name__ == "__main__":
+    import sys
+
     flt = SafetyFilter(model(), dt=0.01)
     traj = simulate(flt, [-3.0, 0.0, 0.0], 40.0, goal_reference)
     print(f"steps={traj.steps} min h={traj.h.min():.3g} min rho={traj.rho.min():.3g} "
           f"unsafe={int((~traj.safe).sum())} statuses={sorted(set(traj.status[:-1]))}")
+    if len(sys.argv) > 1:  # python examples/unicycle.py docs/figures/unicycle.png
+        figure(traj, sys.argv[1])
