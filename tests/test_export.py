@@ -51,13 +51,10 @@ CHAOTIC = {"lmi_two_tone"}
 """Scenarios whose closed loop amplifies DAQP's last-bit rounding (module doc)."""
 _TRACE = "the reference input u_ref cannot be written as a CasADi expression"
 REFUSED = {
-    "hocbf_constant_leader": f"{_TRACE}: traced with symbols it gives nan",
-    "hocbf_sudden_stop": f"{_TRACE}: traced with symbols it gives nan",
-    "hocbf_wavy_leader": f"{_TRACE}: traced with symbols it gives nan",
     "rover_clutter": f"{_TRACE} (AttributeError: 'SX' object has no attribute 'copy')",
 }
-"""Shipped configs the export refuses, and the start of why (docs/export.md): the hocbf
-speed controller takes float(x[1]), the rover's go-to-goal law is NumPy code. A config that
+"""Shipped configs the export refuses, and the start of why (docs/export.md): the rover's
+go-to-goal law is NumPy code. A config that
 starts to export fails test_the_shipped_configs_that_are_refused_say_why until it leaves
 this table; a new config that is refused fails the replay tests with its refusal."""
 EXPORTED = [p for p in SHIPPED if p.stem not in REFUSED]

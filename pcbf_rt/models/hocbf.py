@@ -114,8 +114,12 @@ def make_model(
 
 
 def reference(gain: float, v_ref: float) -> Callable[[float, FloatArray], float]:
-    """The speed controller u_ref = L·(v_ref − x2) as a function of (t, x) [m/s²]."""
-    return lambda t, x: gain * (v_ref - float(x[1]))
+    """The speed controller u_ref = L·(v_ref − x2) as a function of (t, x) [m/s²].
+
+    Plain arithmetic on ``x[1]``, so it evaluates on floats and traces on CasADi symbols
+    (``pcbf-rt export`` writes it as C).
+    """
+    return lambda t, x: gain * (v_ref - x[1])
 
 
 def violations(t: FloatArray, x: FloatArray, k: FloatArray, u: FloatArray, leader: Signal,
