@@ -329,7 +329,9 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps(out["summary"]))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump({**out, "machine": machine}, fh, indent=1)
+            command = ["python", "-m", "pcbf_rt.generated", *(sys.argv[1:] if argv is None
+                                                              else argv)]
+            json.dump({"command": command, **out, "machine": machine}, fh, indent=1)
     s = out["summary"]
     return 1 if s.get("unsafe_optimal", 0) or s.get("unsafe_after_optimal", 0) else 0
 
