@@ -118,3 +118,14 @@ def test_every_block_is_of_a_known_kind() -> None:
     """A new kind of block must get a rule above, not silently go untested."""
     kinds = {m.group(3) for page in PAGES for m in BLOCK.finditer(page.read_text("utf-8"))}
     assert kinds <= {"python", "toml", "sh", "text", "c", ""}, kinds
+
+
+def test_the_changelog_starts_at_the_package_version() -> None:
+    """The newest CHANGELOG entry is the version pyproject.toml and pcbf_rt.__version__ say."""
+    import pcbf_rt
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text("utf-8"))["project"]
+    first = re.search(r"^## \[(\d+\.\d+\.\d+)\] - \d{4}-\d{2}-\d{2}$",
+                      (ROOT / "CHANGELOG.md").read_text("utf-8"), re.M)
+    assert first is not None
+    assert first.group(1) == project["version"] == pcbf_rt.__version__
