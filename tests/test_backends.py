@@ -1,7 +1,8 @@
 """Every backend gives the exact solution (independent active-set reference) at every step.
 
-The reference (tests/reference_qp.py) verifies the KKT conditions of each step's QP in its own
-linear algebra; the QP being strictly convex, that point is the unique solution.
+The reference (tests/reference_qp.py) verifies the KKT conditions of each step's QP in exact
+rational arithmetic; the QP being strictly convex, that point is the unique solution, and the
+reference returns it correctly rounded, so the agreement tolerance is the backends' alone.
 """
 
 from __future__ import annotations
