@@ -37,8 +37,18 @@ if TYPE_CHECKING:
     from pcbf_rt.record import StepRecord
 
 CUTS_PER_ROUND = 2
-"""The cut pool holds ROUNDS × min(checked rows, CUTS_PER_ROUND) rows (the oldest is replaced
-when more rows need cuts)."""
+"""Cuts per round the pool keeps for every round (module doc of :func:`pool_rows`)."""
+
+
+def pool_rows(checked: int) -> int:
+    """Rows of the sample-exact cut pool for ``checked`` checked rows.
+
+    ROUNDS × min(checked, CUTS_PER_ROUND) keeps a few cuts from every round; at least one row
+    per checked row, so a round that cuts every checked row at once (many hyperplane rows
+    tight together) does not overwrite its own cuts. When the pool is full the oldest cut is
+    replaced.
+    """
+    return max(ROUNDS * min(checked, CUTS_PER_ROUND), checked)
 SAMPLE_TOL_ROWS = 10.0
 """The sample-exact tolerance ε on D is this many times the backend's row accuracy: a row the
 solver may miss by row_tol cannot be made exact by re-solving (docs/design.md §5)."""
@@ -333,7 +343,7 @@ def compile_parts(flt: Any, problem: Any, options: SolverOptions | None, fallbac
     cuts = None
     if checked:
         columns = np.any([L.rows[i].pattern for i in checked], axis=0)
-        cuts = CutRows(ROUNDS * min(len(checked), CUTS_PER_ROUND), columns,
+        cuts = CutRows(pool_rows(len(checked)), columns,
                        tuple(r.owner for r in L.rows))
     blocks: list[RowBlock] = [InputRows(L.inputs), smooth, *([lmi] if lmi else []),
                               *([cuts] if cuts else []), extra]

@@ -77,6 +77,20 @@ def test_every_step_is_optimal_and_every_sample_is_outside_every_disc(
     assert np.abs((normals**2).sum(axis=2) - 1.0).max() <= 1e-12  # every n_j on SO(2)
 
 
+@pytest.mark.parametrize("seed", [5, 8])
+def test_other_fields_stay_safe_at_every_sample(seed: int, tmp_path: Path) -> None:
+    """Other seeded fields (the goal law may stall behind a disc on some, so only safety is
+    asserted). On seed 5 more hyperplane rows need cuts in one round than a pool of
+    ROUNDS × 2 rows holds; with one pool row per checked row every step is optimal."""
+    path = tmp_path / f"rover_{seed}.toml"
+    path.write_text(CONFIG.read_text().replace("seed = 7", f"seed = {seed}"))
+    sc = load(path)
+    traj = sc.run()
+    assert set(traj.status[:-1]) == {"optimal"}, set(traj.status[:-1])
+    assert bool(traj.safe.all())
+    assert field_of(sc.params).clearance(traj.x[:, :2]).min() >= -CLEARANCE_TOL
+
+
 def test_the_goal_is_reached(scenario: Scenario, run: Trajectory) -> None:
     goal = np.array(scenario.params["goal"])
     err = float(np.linalg.norm(run.x[-1, :2] - goal))
