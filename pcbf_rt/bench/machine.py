@@ -123,7 +123,11 @@ def load_average() -> list[float] | None:
 
 
 def describe() -> dict[str, Any]:
-    """The ``machine`` object of the results file."""
+    """The ``machine`` object of the results file, with the command that is running.
+
+    ``command`` is the process's argv (``python -m`` modules shown by file), so every results
+    file says how to reproduce it.
+    """
     try:
         affinity = sorted(os.sched_getaffinity(0))
     except AttributeError:
@@ -135,6 +139,7 @@ def describe() -> dict[str, Any]:
         "blas": blas_info(), "versions": versions(),
         "env": {k: os.environ.get(k) for k in ENV_VARS}, "git": _git(),
         "load_average_start": load_average(),
+        "command": ["python", *sys.argv],
     }
 
 
