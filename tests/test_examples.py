@@ -37,18 +37,32 @@ def test_example_is_safe_and_its_derivatives_check_out() -> None:
     # ≥ 0 at every sample with no hand-derived margin (the one-step check; h loses at most
     # ε·dt per step, ε = 1e-7, so it settles no lower than −ε/α = −5e-8)
     goal = np.array([6.0, 2.0])
+    u_ref = goal / np.linalg.norm(goal)
     flt.reset()
-    traj = simulate(flt, [0.0, 0.0], 10.0, lambda t: goal / np.linalg.norm(goal),
-                    plant=lambda t, x, u: u)
+    traj = simulate(flt, [0.0, 0.0], 10.0, lambda t: u_ref, plant=lambda t, x, u: u)
     assert traj.h.min() >= -5e-8 and traj.rho.min() >= -5e-8 and traj.safe.all()
     assert set(traj.status[:-1]) == {"optimal"}
     assert traj.k[-1, 0] > 2.5  # the anchor slid along the rail towards the goal
     assert traj.rounds.sum() > 0  # the check had to tighten the leash row
-    # with u_ref = 0 nothing moves: the filter passes u_ref through and k stays at k0
+    # the QP's minimiser is (u_ref, k̇ = 0) exactly when that point meets the leash row
+    # −2(x − k)·(u − k̇) ≥ −α·h (α = 2; the rail rows hold at k̇ = 0 while ρ ≥ 0): there u is
+    # u_ref to rounding (1e-15: DAQP's unconstrained step −P⁻¹q on entries of size 1), and
+    # everywhere else the filter must change it
+    x, k, u, h = traj.x[:-1], traj.k[:-1], traj.u[:-1], traj.h[:-1]
+    free = ((x - k) @ u_ref) < h
+    moved = np.abs(u - u_ref).max(axis=1)
+    assert free.sum() >= 50 and (~free).sum() >= 500
+    assert moved[free].max() <= 1e-15 and moved[~free].min() > 1e-3
+    # a reference that never meets the leash row (the robot heads for the anchor): u = u_ref
+    # at every step, the anchor is never moved (any k̇ ≠ 0 would only add μ‖k̇‖²), and x and h
+    # follow x0 + t·u_ref and R² − ‖x‖² (1e-15: rounding of the plant's RK4 sums)
     flt.reset()
-    still = simulate(flt, [0.5, -0.2], 2.0, lambda t: np.zeros(2), plant=lambda t, x, u: u)
-    assert np.all(still.u[:-1] == 0.0) and np.all(still.k == 0.0)
-    assert np.all(still.x == [0.5, -0.2]) and still.rounds.sum() == 0
+    back = np.array([-0.1, 0.05])
+    calm = simulate(flt, [0.5, -0.2], 2.0, lambda t: back, plant=lambda t, x, u: u)
+    assert np.abs(calm.u[:-1] - back).max() <= 1e-15 and np.all(calm.k == 0.0)
+    assert np.abs(calm.x - ([0.5, -0.2] + calm.t[:, None] * back)).max() <= 1e-15
+    assert np.abs(calm.h - (1.0 - (calm.x**2).sum(axis=1))).max() <= 1e-15
+    assert calm.h[-1] > calm.h[0] + 0.15 and calm.rounds.sum() == 0
     rng = np.random.default_rng(3)
     for _ in range(20):
         for check in check_jacobians(model, rng.normal(size=2), rng.normal(size=2), 0.0):
