@@ -45,7 +45,7 @@ class Circle:
         out[1] = s * k[0] + c * k[1]
 
 
-def _leash(space: Circle) -> Problem:
+def leash_problem(space: Circle) -> Problem:
     """ẋ = u, h = L² − ‖x − 2k‖²; ∂h/∂θ = 4(x − 2k)·(−k₁, k₀) (d(2k)/dθ = 2(−k₁, k₀))."""
 
     def value(x, k, t):
@@ -67,7 +67,7 @@ def _leash(space: Circle) -> Problem:
 def test_a_user_manifold_keeps_k_on_it_and_h_nonnegative() -> None:
     space = Circle()
     assert isinstance(space, ParameterSpace)
-    flt = SafetyFilter(_leash(space), dt=0.01)
+    flt = SafetyFilter(leash_problem(space), dt=0.01)
     traj = simulate(flt, [RADIUS, 0.0], 4.0, lambda t: np.array([0.0, 1.0]))
     norms = np.hypot(traj.k[:, 0], traj.k[:, 1])
     assert np.abs(norms - 1.0).max() <= 1e-12
@@ -80,7 +80,7 @@ def test_a_user_manifold_keeps_k_on_it_and_h_nonnegative() -> None:
 
 def test_the_recorded_step_is_the_users_retraction() -> None:
     space = Circle()
-    flt = SafetyFilter(_leash(space), dt=0.01)
+    flt = SafetyFilter(leash_problem(space), dt=0.01)
     flt([RADIUS, 0.3], [0.0, 1.0], 0.0)
     rec = flt.last
     assert rec.kdot.shape == (1,) and rec.k.shape == (2,)
