@@ -262,6 +262,16 @@ def test_marginal_cost_per_piece_is_the_p50_growth_per_piece() -> None:
     assert m["largest"] == 256
 
 
+def test_scaling_sizes_option_names_axes_and_sizes() -> None:
+    from pcbf_rt.bench import cli
+
+    assert cli._sizes(["pieces=256,1,16", "lmi=2"]) == {"pieces": [1, 16, 256], "lmi": [2]}
+    with pytest.raises(ValueError, match="unknown axis"):
+        cli._sizes(["rows=1"])
+    with pytest.raises(ValueError, match="positive"):
+        cli._sizes(["params=0,2"])
+
+
 def test_fixed_rate_loop_writes_its_results(tmp_path: Path) -> None:
     """A short run of benchmarks/fixed_rate.py (no load process): both engines, the files."""
     _run([sys.executable, str(ROOT / "benchmarks" / "fixed_rate.py"), "--seconds", "0.2",

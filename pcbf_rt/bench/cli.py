@@ -105,6 +105,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "a cached one)")
     p.add_argument("--extended", action="store_true",
                    help="scaling: add the sizes past the default ranges")
+    p.add_argument("--scaling-sizes", nargs="+", default=None, metavar="AXIS=N,N,...",
+                   help="scaling: the sizes of these axes (pieces, params, lmi), e.g. "
+                        "pieces=1,16,256; the others keep theirs")
     p.add_argument("--json", metavar="PATH",
                    help="write the results document (JSON); without --json, --markdown and "
                         f"--out both go to {DEFAULT_DIR}/<date>-<machine>[-quick].json/.md")
@@ -139,6 +142,21 @@ def _clean(obj: Any) -> Any:
     return obj
 
 
+def _sizes(items: Sequence[str]) -> dict[str, list[int]]:
+    """``AXIS=N,N,...`` items as {axis: sizes} (ValueError for a bad item or axis)."""
+    from pcbf_rt.bench.synthetic import AXES
+
+    out: dict[str, list[int]] = {}
+    for item in items:
+        axis, _, sizes = item.partition("=")
+        if axis not in AXES:
+            raise ValueError(f"unknown axis {axis!r}; allowed: {', '.join(AXES)}")
+        out[axis] = sorted({int(v) for v in sizes.split(",") if v.strip()})
+        if not out[axis] or min(out[axis]) < 1:
+            raise ValueError(f"{item!r}: sizes must be positive integers")
+    return out
+
+
 def run_from_args(args: argparse.Namespace, out: IO[str], err: IO[str],
                   argv: Sequence[str]) -> int:
     """Run the harness for parsed ``args``; returns the exit code (0 ok, 2 bad request).
@@ -167,6 +185,12 @@ def run_from_args(args: argparse.Namespace, out: IO[str], err: IO[str],
                  compile=args.compile)
     if args.all:
         s.apply_all()
+    if args.scaling_sizes:
+        try:
+            s.scaling_sizes = _sizes(args.scaling_sizes)
+        except ValueError as exc:
+            print(f"pcbf-rt bench: error: --scaling-sizes: {exc}", file=err)
+            return 2
     wants_plot = args.plot is not None or args.out is not None
     if wants_plot:
         import importlib.util

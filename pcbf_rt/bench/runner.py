@@ -49,6 +49,7 @@ class Settings:
     scaling: bool = False
     compile: bool = False
     extended: bool = False
+    scaling_sizes: dict[str, list[int]] | None = None
     min_calls: int = 10_000
     budget: float = 4.0
     warmup: int = 200
@@ -272,7 +273,8 @@ def run(s: Settings, err: IO[str]) -> tuple[dict[str, Any], dict[tuple[str, str]
                            "unavailable": skipped}
     doc["config"] = {"scenarios": s.scenarios, "methods": s.methods, "repeat": s.repeat,
                      "quick": s.quick, "alloc": s.alloc, "alloc_calls": s.alloc_calls,
-                     "scaling": s.scaling, "compile": s.compile, "pin": s.pin, "gc": s.gc,
+                     "scaling": s.scaling, "scaling_sizes": s.scaling_sizes,
+                     "compile": s.compile, "pin": s.pin, "gc": s.gc,
                      "min_calls": s.min_calls, "budget_s": s.budget, "warmup": s.warmup,
                      "max_steps": 300 if s.quick else None}
     with tempfile.TemporaryDirectory(prefix="pcbf-bench-lib-") as frozen:
@@ -346,8 +348,12 @@ def _optional_parts(s: Settings, doc: dict[str, Any], frozen: str, err: IO[str])
             plan = {"kind": "scaling", "frozen": frozen, "pin": s.pin,
                     "steps": 100 if s.quick else 500, "warmup": 20 if s.quick else 50,
                     "extended": s.extended and not s.quick}
+            sizes: dict[str, list[int]] = {}
             if s.quick:  # small sizes: a large OSQP replay or native build takes seconds alone
-                plan["sizes"] = {"pieces": [1, 16], "params": [2, 8], "lmi": [2]}
+                sizes = {"pieces": [1, 16], "params": [2, 8], "lmi": [2]}
+            sizes.update(s.scaling_sizes or {})  # the axes named; the others keep their sizes
+            if sizes:
+                plan["sizes"] = sizes
             part = _spawn(plan, {}, err)
             scaling_raw.append(part["scaling"])
             digests.append(part["source_digest"])
