@@ -16,7 +16,8 @@ PACKAGES = ("pcbf_rt", "numpy", "scipy", "casadi", "daqp", "osqp", "proxsuite", 
             "jax", "jaxlib")
 """Packages whose installed versions are recorded (``null`` when not installed)."""
 ENV_VARS = ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
-            "MKL_NUM_THREADS", "OSQP_ALGEBRA_BACKEND", "PYTHONHASHSEED")
+            "MKL_NUM_THREADS", "OSQP_ALGEBRA_BACKEND", "PYTHONHASHSEED", "PCBF_RT_ENGINE",
+            "PCBF_RT_CACHE", "CC")
 """Environment variables that change what is measured (recorded as found, ``null`` if unset)."""
 
 
