@@ -59,3 +59,16 @@ def test_rotation_coordinates_must_be_a_unit_vector() -> None:
     with pytest.raises(InputError, match="is not a unit vector"):
         SafetyFilter(_model(so2=True), dt=0.1, k0=[0.5, 1.0 + 1e-6, 0.0])
     SafetyFilter(_model(so2=True), dt=0.1, k0=[0.5, 1.0 + 1e-10, 0.0])  # within 1e-9
+
+
+def test_a_retraction_of_the_wrong_size_is_a_problem_error_naming_the_sizes() -> None:
+    """Checked before the derivatives are taken (CasADi's own substitution error otherwise)."""
+    m = Model("wrong_retraction", mu=1.0, alpha=1.0)
+    x = m.state("x")
+    u = m.input("u", lo=-1.0, hi=1.0)
+    k = m.param("k")
+    m.dynamics(u)
+    m.barrier("h", 1.0 - (x - k) ** 2)
+    m.retraction(lambda k, xi: ca.vertcat(k, k))
+    with pytest.raises(ProblemError, match=r"retraction must return 1 coordinates, got 2"):
+        SafetyFilter(m, dt=0.1)

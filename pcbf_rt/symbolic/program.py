@@ -93,6 +93,7 @@ def compile_model(model: Model) -> Program:
     n_kd = sum(b.tangent_dim for b in model.blocks)
     W = spd("W", model.W, max(n_u, 1))
     V = spd("V", model.V, max(n_kd, 1))
+    _check_retraction_size(model, n_kd)  # before derive, which substitutes it
     derived = derive(model, ca.DM(W))
     if model.polytope is None:
         raise ProblemError(f"model {model.name!r}: give the input set (Model.input(lo=, hi=) "
@@ -135,6 +136,16 @@ def _unit_pairs(model: Model) -> tuple[tuple[int, int], ...]:
             out.append((at + 2, at + 3))
         at += b.dim
     return tuple(out)
+
+
+def _check_retraction_size(model: Model, n_kd: int) -> None:
+    """A custom retraction must return as many coordinates as k has."""
+    if model.retract_fn is None:
+        return
+    n_k = model.k.numel()
+    R = ca.vec(ca.SX(model.retract_fn(model.k, ca.SX.sym("xi", n_kd))))
+    if R.numel() != n_k:
+        raise ProblemError(f"retraction must return {n_k} coordinates, got {R.numel()}")
 
 
 def _check_retraction(model: Model, derived: Derived, layout: ModelLayout) -> None:
