@@ -101,3 +101,19 @@ def test_syntax_errors_and_non_strings_name_where() -> None:
         compile_expression("1 +", "w")
     with pytest.raises(ConfigError, match=r"^w: expr must be a string, got 3$"):
         compile_expression(3, "w")
+
+
+@pytest.mark.parametrize(("text", "want"), [
+    ("0 or 5", 5), ("2 and 3", 3), ("0 and 1 / 0", 0), ("1 or 1 / 0", 1),
+    ("model.mu > 1 and 1 / 0", False),
+])
+def test_and_or_short_circuit_and_return_the_deciding_operand(text: str, want: object) -> None:
+    """As in Python: the operand that decides, and the ones after it are not evaluated."""
+    assert compile_expression(text, "w").evaluate(_ctx()) == want
+
+
+def test_a_skipped_operand_draws_nothing() -> None:
+    """A draw in an operand that is not evaluated leaves the random stream where it was."""
+    a, b = _ctx(seed=3), _ctx(seed=3)
+    compile_expression("1 or uniform(0, 1)", "w").evaluate(a)
+    assert a.rng.random() == b.rng.random()

@@ -224,11 +224,13 @@ def _eval(node: ast.expr, ctx: Context) -> Any:
                 return False
             left = right
         return True
-    if isinstance(node, ast.BoolOp):
-        values = [_eval(v, ctx) for v in node.values]
-        if isinstance(node.op, ast.And):
-            return all(values)
-        return any(values)
+    if isinstance(node, ast.BoolOp):  # Python's: the deciding operand, later ones not evaluated
+        value: Any = None
+        for operand in node.values:
+            value = _eval(operand, ctx)
+            if bool(value) is not isinstance(node.op, ast.And):
+                return value
+        return value
     if isinstance(node, ast.IfExp):
         return _eval(node.body, ctx) if _eval(node.test, ctx) else _eval(node.orelse, ctx)
     if isinstance(node, ast.Call):
