@@ -134,6 +134,9 @@ def test_a_grid_by_random_sweep_equals_replaying_every_case(tmp_path) -> None:
     assert compared == 12 * 30  # every deterministic summary field of every case
 
 
+N_SLOW = 48
+"""Cases of the interrupted sweep: enough that a busy machine cannot finish them between the
+kill and the interrupt (the test waits for six rows, then interrupts)."""
 SLOW = """
 base = "acc_sudden_stop"
 
@@ -141,11 +144,11 @@ base = "acc_sudden_stop"
 "scenario.dt" = [0.004]
 
 [random]
-samples = 24
+samples = N_SLOW_CASES
 seed = 5
 "scenario.horizon" = {dist = "uniform", low = 6.0, high = 9.0}
 "signals.reference.value" = {dist = "uniform", low = -1.0, high = 2.0}
-"""
+""".replace("N_SLOW_CASES", str(N_SLOW))
 
 
 def _journal(out: Path) -> list[dict]:
@@ -190,17 +193,17 @@ def test_resume_after_a_killed_worker_and_an_interrupt_has_every_case_once(tmp_p
         os.kill(victim, 0)
     before = pq.read_table(out / "cases.parquet").to_pylist()
     keys = [r["key"] for r in before]
-    assert 6 <= len(before) < 24 and len(set(keys)) == len(keys)
+    assert 6 <= len(before) < N_SLOW and len(set(keys)) == len(keys)
     assert not (out / "cases.jsonl").exists()  # compacted into the table on the interrupt
 
     res = cli("sweep", str(sweep), "--out", "out", "--workers", "2", "--resume", "--quiet",
               cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     after = pq.read_table(out / "cases.parquet").to_pylist()
-    assert sorted(r["case"] for r in after) == list(range(24))
-    assert len({r["key"] for r in after}) == 24
+    assert sorted(r["case"] for r in after) == list(range(N_SLOW))
+    assert len({r["key"] for r in after}) == N_SLOW
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["skipped"] == len(before) and summary["ran"] == 24 - len(before)
+    assert summary["skipped"] == len(before) and summary["ran"] == N_SLOW - len(before)
     kept = {r["key"]: r for r in after}
     for r in before:  # rows of the first run are kept as they were
         assert kept[r["key"]]["pid"] == r["pid"] and kept[r["key"]]["min_h"] == r["min_h"]
