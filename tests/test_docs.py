@@ -8,7 +8,9 @@
   environment (``python3 -m venv``, ``pip install``) are what ``.ci/run`` itself runs, so they
   are left to it, as is README's test command (it is the command running this suite). A
   block preceded by ``<!-- docs-test: long -->`` (minutes: benchmark runs, sweeps, C exports)
-  runs in the ``long`` suite;
+  runs in the ``long`` suite; one preceded by ``<!-- docs-test: manual -->`` is not run and
+  must be in :data:`MANUAL` with the reason (the full benchmark run: 40 minutes, its results
+  are the committed files the results tests check);
 * the site itself (``mkdocs build --strict``) is built by ``.ci/run`` with the docs extra;
 * ``text``, ``c`` and untagged blocks are output shown to the reader, not programs.
 """
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -28,13 +31,19 @@ ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 BLOCK = re.compile(r"(<!-- docs-test: (\w+) -->\s*)?^```(\w*)\n(.*?)\n```", re.S | re.M)
 SETUP = ("python3 -m venv", "pip install", ". .venv/bin/activate")
+MANUAL = {
+    "python -m pcbf_rt.bench --all --out benchmarks/results":
+        "the full benchmark run (≈ 40 min); its output is benchmarks/results/, whose files "
+        "tests/test_results.py checks",
+}
+"""Commands shown but not run by the tests, and why."""
 
 
 def _blocks(lang: str, long: bool = False) -> list[tuple[str, str]]:
     out = []
     for page in PAGES:
         for i, m in enumerate(BLOCK.finditer(page.read_text(encoding="utf-8"))):
-            if m.group(3) != lang or (m.group(2) == "long") != long:
+            if m.group(3) != lang or m.group(2) == "manual" or (m.group(2) == "long") != long:
                 continue
             if lang == "sh" and "python -m pytest" in m.group(4):
                 continue  # the test command: this suite is its run
@@ -62,8 +71,11 @@ def _commands(body: str) -> list[str]:
 
 
 def _run_sh(body: str, tmp: Path, timeout: float) -> None:
-    for name in ("configs", "examples", "benchmarks", "pcbf_rt"):
+    for name in ("configs", "examples", "pcbf_rt"):
         (tmp / name).symlink_to(ROOT / name)
+    # a copy: the scripts write their results under benchmarks/results by default
+    shutil.copytree(ROOT / "benchmarks", tmp / "benchmarks",
+                    ignore=shutil.ignore_patterns("results", "__pycache__"))
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
            "MPLBACKEND": "Agg"}
     for cmd in _commands(body):
@@ -112,6 +124,13 @@ SH_LONG = _blocks("sh", long=True)
 @pytest.mark.parametrize(("name", "body"), SH_LONG, ids=_ids(SH_LONG))
 def test_long_shell_blocks_run(name: str, body: str, tmp_path: Path) -> None:
     _run_sh(body, tmp_path, timeout=3600)
+
+
+def test_manual_blocks_are_the_listed_ones() -> None:
+    """Every block not run is one of MANUAL's commands (and each of those is still shown)."""
+    shown = [cmd for page in PAGES for m in BLOCK.finditer(page.read_text("utf-8"))
+             if m.group(2) == "manual" for cmd in _commands(m.group(4))]
+    assert shown and {c.split("#")[0].strip() for c in shown} == set(MANUAL), shown
 
 
 def test_every_block_is_of_a_known_kind() -> None:
