@@ -68,6 +68,13 @@ def test_tables_build_in_order_and_repeats_see_i() -> None:
     assert tree["initial"]["x"] == [1.0, 2.0]
 
 
+def test_a_nested_repeat_length_sees_the_outer_i() -> None:
+    """A triangle: row i has i + 1 entries (the inner length is evaluated with the outer i)."""
+    tree = _place({"repeat": 3, "each": {"repeat": {"expr": "i + 1"}, "each": 0.0}},
+                  path="initial.x")
+    assert tree["initial"]["x"] == [[0.0], [0.0, 0.0], [0.0, 0.0, 0.0]]
+
+
 def test_reading_a_value_not_drawn_yet_fails() -> None:
     from pcbf_rt.sweep.expr import ExprError
 

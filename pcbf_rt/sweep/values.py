@@ -229,11 +229,13 @@ class Drawer:
             for j, child in enumerate(node.items):
                 self.place(child, path.child(j), rng, index)
         else:
-            self._repeat(node, path, rng)
+            self._repeat(node, path, rng, index)
 
-    def _repeat(self, node: Repeat, path: KeyPath, rng: np.random.Generator) -> None:
+    def _repeat(self, node: Repeat, path: KeyPath, rng: np.random.Generator,
+                index: int | None = None) -> None:
+        """A repeat: its length (which sees an enclosing repeat's ``i``), then each element."""
         keypath.assign(self.tree, path, PENDING)
-        self.place(node.length, path, rng)
+        self.place(node.length, path, rng, index)
         n = keypath.get(self.tree, path)
         if isinstance(n, float) and n.is_integer():
             n = int(n)
