@@ -408,12 +408,14 @@ def _on_terminal(args: list[str]) -> tuple[int, str]:
 
 
 def test_progress_bar_on_a_terminal_for_long_runs(tmp_path: Path) -> None:
-    args = ["replay", "acc_sudden_stop", "--dt", "0.0005", "--no-plot", "--out"]
+    """The bar appears once a run has lasted a second: 150,000 steps last ≳ 2 s on either
+    engine (the plant's RK4 step alone is ≈ 10 µs a step); 30,000 native steps did not."""
+    args = ["replay", "acc_sudden_stop", "--dt", "0.0001", "--no-plot", "--out"]
     (code, text), (quiet_code, quiet_text) = parallel([
         lambda: _on_terminal([*args, str(tmp_path / "a")]),
         lambda: _on_terminal([*args, str(tmp_path / "b"), "--quiet"])])
     assert code == 0
-    assert "acc_sudden_stop [" in text and "% " in text and "/30000 steps" in text
+    assert "acc_sudden_stop [" in text and "% " in text and "/150000 steps" in text
     assert text.endswith("\r\x1b[K")  # the bar erases itself
     assert (quiet_code, quiet_text) == (0, "")
 
