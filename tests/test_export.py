@@ -87,7 +87,7 @@ def _cache(config: pytest.Config) -> Path:
     return folder
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def daqp_dir(request: pytest.FixtureRequest) -> Path:
     """DAQP's source distribution of the installed version, unpacked (module doc); downloaded
     once and kept in the cache."""
@@ -111,7 +111,7 @@ def daqp_dir(request: pytest.FixtureRequest) -> Path:
     return done
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def daqp_lib(request: pytest.FixtureRequest, daqp_dir: Path) -> Path:
     """One libdaqp.a, built by an export's Makefile, for every export; kept in the cache under
     a name that hashes the Makefile, the compiler and DAQP's version."""
@@ -158,7 +158,7 @@ def _parallel(commands: list[list[str]], at_once: int = 2) -> list[str]:
     return logs
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def references(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Where ``pcbf-rt replay --backend daqp`` of every shipped config is written (by the
     ``exports`` fixture, alongside the builds)."""
@@ -181,7 +181,7 @@ def _wheel_link(folder: Path) -> str:
     return ""
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def exports(request: pytest.FixtureRequest, daqp_dir: Path, references: Path,
             tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path | str]:
     """Every shipped config exported and built (``make``), by scenario name, or why its export

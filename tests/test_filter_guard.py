@@ -10,19 +10,9 @@ rounding or the solver's accuracy.
 from __future__ import annotations
 
 import numpy as np
+from test_guard import _curved
 
-from pcbf_rt import Model, SafetyFilter, StepStatus
-
-
-def _curved() -> Model:
-    m = Model("curved", mu=0.01, alpha=1.0, alpha_rho=10.0)
-    x = m.state("x")
-    u = m.input("u", lo=-1.0, hi=1.0)
-    k = m.param("k", init=0.5)
-    m.dynamics(u)
-    m.barrier("below", k[0] - x[0])
-    m.rho("k_le_1", 1.0 - k[0] ** 2)
-    return m
+from pcbf_rt import SafetyFilter, StepStatus
 
 
 def _run(flt: SafetyFilter, steps: int, t0: float = 0.0, x0: float = 0.0):
