@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from pcbf_rt import SafetyFilter, simulate
 from pcbf_rt.models import acc
@@ -15,6 +16,16 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 BACKENDS = ("daqp", "osqp", "proxsuite", "piqp")
 STEP_SIZES = (0.01, 0.001)
+
+
+def backend_step_sizes() -> list:
+    """(backend, dt) pairs: every backend at dt = 0.01 and DAQP at dt = 0.001 in the default run.
+
+    The other backends at dt = 0.001 replay 20,000 steps each through a Python-driven solver
+    (2–8 s a replay); they run with the long tests, which `.ci/run` runs too.
+    """
+    return [pytest.param(b, dt, marks=pytest.mark.long if dt < 0.005 and b != "daqp" else ())
+            for b in BACKENDS for dt in STEP_SIZES]
 
 
 @functools.cache

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from conftest import BACKENDS
+from conftest import BACKENDS, backend_step_sizes
 from reference_qp import solve_reference_near
 
 from pcbf_rt import BackendError, SafetyFilter, SolverOptions
@@ -28,11 +28,10 @@ from pcbf_rt.models import acc
 AGREE = 1e-5
 
 
-@pytest.mark.parametrize(("dt", "stride"), [(0.01, 1), (0.001, 5)])
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize(("backend", "dt"), backend_step_sizes())
 @pytest.mark.parametrize("scenario", sorted(acc.SCENARIOS))
-def test_backend_matches_exact_reference(scenario: str, backend: str, dt: float,
-                                         stride: int) -> None:
+def test_backend_matches_exact_reference(scenario: str, backend: str, dt: float) -> None:
+    stride = 1 if dt >= 0.005 else 5  # every step at 0.01, every fifth of 20,000 at 0.001
     sc = acc.SCENARIOS[scenario]
     flt = SafetyFilter(acc.make_model(sc.leader), backend=backend, dt=dt)
     x = np.array(sc.x0)

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import BACKENDS, STEP_SIZES, acc_run, leader_positions
+from conftest import STEP_SIZES, acc_run, backend_step_sizes, leader_positions
 
 from pcbf_rt.jacobian import check_jacobians
 from pcbf_rt.models import acc
@@ -20,8 +20,7 @@ LIMIT_TOL = 1e-9  # floating-point slack on the true safety limits
 H_TOL = {0.01: 1e-3, 0.001: 1e-4}  # the allowed discretisation dip of h (O(dt²)·scale)
 
 
-@pytest.mark.parametrize("dt", STEP_SIZES)
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize(("backend", "dt"), backend_step_sizes())
 @pytest.mark.parametrize("scenario", sorted(acc.SCENARIOS))
 def test_safety_along_every_sample(scenario: str, backend: str, dt: float) -> None:
     sc, traj = acc_run(scenario, backend, dt)
@@ -40,8 +39,7 @@ def test_safety_along_every_sample(scenario: str, backend: str, dt: float) -> No
         "p<=d": 0, "v>=0": 0, "v<=vmax": 0, "|u|<=umax": 0}
 
 
-@pytest.mark.parametrize("dt", STEP_SIZES)
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize(("backend", "dt"), backend_step_sizes())
 def test_end_states_match_fig3(backend: str, dt: float) -> None:
     # (a) stopped leader at 20: ends stopped with 0 ≤ 20 − p ≤ 0.05
     sc, traj = acc_run("stopped_leader", backend, dt)

@@ -55,9 +55,11 @@ def tracking_rms(traj) -> float:
 
 
 def _long_if_costly(setting: str, backend: str, dt: float):
-    """OSQP and ProxSuite at dt = 1e-3 in the stress settings take 8–50 s (their refinement
-    re-solves of nearly parallel cuts; see docs/lmi.md): run with the long tests."""
-    costly = dt < 0.005 and setting != "default" and backend in ("osqp", "proxsuite")
+    """OSQP and ProxSuite at dt = 1e-3 in the stress settings take 8–50 s, and OSQP at 1e-2
+    there 6 s (their refinement re-solves of nearly parallel cuts; see docs/lmi.md): run with
+    the long tests."""
+    costly = setting != "default" and (backend == "osqp"
+                                       or (dt < 0.005 and backend == "proxsuite"))
     return pytest.param(setting, backend, dt, marks=pytest.mark.long if costly else ())
 
 

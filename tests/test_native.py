@@ -239,14 +239,26 @@ def test_a_compiler_error_runs_python_naming_the_error(tmp_path: Path) -> None:
     assert any("NativeEngineWarning" in ln for ln in lines)
 
 
-@pytest.mark.parametrize("damage", ["corrupt", "foreign", "truncated"])
-def test_a_bad_cache_entry_is_rebuilt_never_loaded(tmp_path: Path, damage: str) -> None:
-    cache = tmp_path / "cache"
+@pytest.fixture(scope="module")
+def two_entries(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[str], str, str]:
+    """A cache holding the unicycle's entry and another model's: the cache, the first probe's
+    output, and the two entries' file names."""
+    cache = tmp_path_factory.mktemp("pristine") / "cache"
     first = _probe(cache)
     assert first[0].startswith("native:") and "COMPILED True" in first
-    entry = Path(first[0].split("(model ")[1].split(")")[0])
     other = _probe(cache, margin=0.5)  # another model's entry in the same directory
-    other_entry = Path(other[0].split("(model ")[1].split(")")[0])
+    entry, other_entry = (Path(out[0].split("(model ")[1].split(")")[0]) for out in (first, other))
+    assert entry != other_entry and entry.parent == other_entry.parent
+    return cache, first, str(entry.relative_to(cache)), str(other_entry.relative_to(cache))
+
+
+@pytest.mark.parametrize("damage", ["corrupt", "foreign", "truncated"])
+def test_a_bad_cache_entry_is_rebuilt_never_loaded(
+        tmp_path: Path, damage: str, two_entries: tuple[Path, list[str], str, str]) -> None:
+    pristine, first, name, other_name = two_entries
+    cache = tmp_path / "cache"
+    shutil.copytree(pristine, cache)
+    entry, other_entry = cache / name, cache / other_name
     if damage == "corrupt":
         entry.write_bytes(b"\x7fELF not really a shared object")
     elif damage == "foreign":
