@@ -35,6 +35,7 @@ from pcbf_rt.backends.base import SolverOptions
 from pcbf_rt.bench.machine import describe, load_average
 from pcbf_rt.config import Scenario, load
 from pcbf_rt.models import rover
+from pcbf_rt.models.rover_reference import goal_reference
 from pcbf_rt.models.rover_spec import CLEAR, field_of
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,7 +65,7 @@ def _filters(sc: Scenario, field: rover.Field) -> list[SafetyFilter]:
 def _interleaved(sc: Scenario, field: rover.Field, steps: int) -> list[dict[str, Any]]:
     """Run every method's closed loop, step by step, rotating the order."""
     flts = _filters(sc, field)
-    ref = rover.goal_reference(sc.params["goal"], field, v_cruise=sc.params["v_cruise"])
+    ref = goal_reference(sc.params["goal"], field, v_cruise=sc.params["v_cruise"])
     n = len(flts)
     xs = [np.array(sc.x0, dtype=float) for _ in flts]
     ns = np.empty((n, steps))

@@ -57,18 +57,10 @@ from pcbf_rt.native.export import export
 SHIPPED = sorted(p.stem for p in (ROOT / "configs").glob("*.toml"))
 CHAOTIC = {"lmi_two_tone"}
 """Scenarios whose closed loop amplifies DAQP's last-bit rounding (module doc)."""
-_TRACE = "the reference input u_ref cannot be written as a CasADi expression"
-REFUSED = {
-    "rover_clutter": f"{_TRACE} (AttributeError: 'SX' object has no attribute 'copy')",
-}
-"""Shipped configs the export refuses, and the start of why (docs/export.md): the rover's
-go-to-goal law is NumPy code. A config that starts to export fails
-test_the_shipped_configs_that_are_refused_say_why until it leaves this table; a new config
-that is refused fails the replay tests with its refusal."""
 DEFAULT = {"acc_sudden_stop", "acc_stop_and_go", "hocbf_sudden_stop", "lmi_double_integrator",
-           "lmi_two_tone"}
+           "lmi_two_tone", "rover_clutter"}
 EXPORTED = [pytest.param(n, id=n, marks=() if n in DEFAULT else pytest.mark.long)
-            for n in SHIPPED if n not in REFUSED]
+            for n in SHIPPED]
 TOL = 1e-9
 
 pytestmark = pytest.mark.skipif(shutil.which("make") is None or shutil.which("cc") is None,
@@ -116,21 +108,6 @@ def test_on_replays_daqp_the_export_prints_replays_csv_bit_for_bit(name: str,
     worst = compare(out.stdout, exports.reference(name))
     print(f"{name} (wheel's DAQP): max difference {max(worst.values()):.3g}")
     assert max(worst.values()) <= TOL, worst
-
-
-def test_the_shipped_configs_that_are_refused_say_why(exports: Exports, tmp_path: Path) -> None:
-    """The configs of REFUSED are refused, each saying why; through the CLI in one line with
-    exit 2 (one of them). (A shipped config refused without being listed fails its replay
-    tests.)"""
-    for name, why in REFUSED.items():
-        said = exports.outcome(name)
-        assert isinstance(said, str), f"{name} exports now: take it out of REFUSED"
-        assert said.startswith(f"{name}.toml: cannot export: {why}"), said
-    name = sorted(REFUSED)[0]
-    out = cli(["export", name, "--out", str(tmp_path / "out")])
-    assert out.returncode == 2 and out.stdout == "" and out.stderr.count("\n") == 1, out
-    assert f"cannot export: {REFUSED[name]}" in out.stderr, out.stderr
-    assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.parametrize(("case", "says"), [

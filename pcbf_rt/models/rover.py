@@ -193,64 +193,6 @@ def make_model(field: Field, *, start: Sequence[float] = (0.0, 0.0, 0.0), b0: fl
     return m
 
 
-def goal_reference(goal: Sequence[float], field: Field, *, v_cruise: float = 0.6,
-                   k_d: float = 0.8, k_v: float = 2.0, k_th: float = 2.0,
-                   influence: float = 0.3, k_rep: float = 0.1
-                   ) -> Callable[[float, FloatArray], FloatArray]:
-    """The go-to-goal reference u_ref(t, x): a point-tracking law along a guidance field.
-
-    The guidance direction adds to the unit vector ê towards the goal g a push past each
-    disc whose edge is closer than ``influence``: with d_j = ‖p − o_j‖ − r_j, the unit
-    radial vector e_j = (p − o_j)/‖p − o_j‖ and t_j = ±(−e_j2, e_j1) (the sign with t_j·ê ≥ 0),
-
-        w = ê + Σ_j k_rep (1/d_j − 1/influence)⁺ (½ e_j + t_j),   θ_d = atan2(w2, w1),
-        θ_e = wrap(θ_d − x4) ∈ [−π, π),   v_d = min(v_cruise, k_d ‖g − p‖) · max(cos θ_e, 0),
-        u1 = clip(k_v (v_d − x3)),   u2 = clip(k_th θ_e min(1, ‖g − p‖/0.2)),   clip to [−1, 1]
-
-    (the heading gain fades within 0.2 m of the goal, where θ_e is not defined).
-
-    The law knows the discs but not the barrier: it steers past them without any margin on
-    speed or distance, so it alone does not keep the rover out of them; the filter does.
-
-    Args:
-        goal: Goal point g [m], shape (2,).
-        field: The obstacles.
-        v_cruise: Cruise speed [m/s].
-        k_d: Distance gain [1/s].
-        k_v: Speed gain [1/s].
-        k_th: Heading gain [1/s].
-        influence: Distance from a disc's edge within which it pushes [m].
-        k_rep: Gain of the push [m].
-
-    Returns:
-        u_ref as a function of (t, x) → shape (2,).
-    """
-    g = np.asarray(goal, dtype=float).reshape(2)
-    centres, r = field.centres, field.radius
-
-    def u_ref(t: float, x: FloatArray) -> FloatArray:
-        p = x[:2]
-        e = g - p
-        dist = math.hypot(float(e[0]), float(e[1]))
-        w = e / max(dist, 1e-9)
-        unit = w.copy()
-        rel = p - centres
-        norms = np.hypot(rel[:, 0], rel[:, 1])
-        for j in np.flatnonzero(norms - r < influence):
-            d = max(float(norms[j]) - r, 1e-3)
-            ej = rel[j] / norms[j]
-            tj = np.array([-ej[1], ej[0]])
-            if tj @ unit < 0:
-                tj = -tj
-            w = w + k_rep * (1.0 / d - 1.0 / influence) * (0.5 * ej + tj)
-        err = (math.atan2(w[1], w[0]) - x[3] + math.pi) % (2.0 * math.pi) - math.pi
-        v_d = min(v_cruise, k_d * dist) * max(math.cos(err), 0.0)
-        return np.array([min(1.0, max(-1.0, k_v * (v_d - x[2]))),
-                         min(1.0, max(-1.0, k_th * err * min(1.0, dist / 0.2)))])
-
-    return u_ref
-
-
 def violations(x: FloatArray, u: FloatArray, field: Field, tol: float = 1e-9) -> dict[str, int]:
     """Samples breaking each true safety limit.
 

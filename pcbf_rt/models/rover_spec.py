@@ -17,6 +17,7 @@ import numpy as np
 from pcbf_rt.config_schema import TOL
 from pcbf_rt.models import rover
 from pcbf_rt.models.registry import Limits, ModelSpec, Params, Signals
+from pcbf_rt.models.rover_reference import goal_reference
 from pcbf_rt.schema import Integer, Key, Number, Numbers, Spec, Table, fail
 
 CLEAR = 0.5
@@ -84,7 +85,7 @@ def _build(params: Params, signals: Signals) -> Any:
 
 
 def _reference(params: Params, signals: Signals) -> Callable[..., Any]:
-    return rover.goal_reference(params["goal"], field_of(params), v_cruise=params["v_cruise"])
+    return goal_reference(params["goal"], field_of(params), v_cruise=params["v_cruise"])
 
 
 def _violations(traj: Any, params: Params, signals: Signals, limits: Limits
