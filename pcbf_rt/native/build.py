@@ -11,6 +11,7 @@ renames it into place, so concurrent processes never see a partial entry.
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
 import shutil
@@ -22,9 +23,20 @@ from pathlib import Path
 
 from pcbf_rt.native.codegen import Source, runtime_dir
 
-CFLAGS = ("-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-fno-math-errno",
-          "-Wl,-Bsymbolic", "-std=c99", "-D_POSIX_C_SOURCE=199309L")
-"""Flags of every build (no -ffast-math: the step must round as the Python engine does)."""
+CFLAGS = ("-fPIC", "-shared", "-fvisibility=hidden", "-fno-math-errno", "-Wl,-Bsymbolic",
+          "-std=c99", "-D_POSIX_C_SOURCE=199309L")
+"""Flags of every build besides the optimisation level (no -ffast-math, and ISO C's
+contraction off: the step must round as the Python engine does)."""
+LARGE_SOURCE_LINES = 3000
+"""Above this many lines a source is compiled with ``-Og`` instead of ``-O2``: the time of
+GCC's partial redundancy elimination at -O2 grows faster than linearly with the size of one
+function, and CasADi writes each model function as one (measurements: docs/native.md)."""
+
+
+def flags(source: Source) -> tuple[str, ...]:
+    """The compiler flags of ``source``'s build: its optimisation level, then :data:`CFLAGS`."""
+    level = "-Og" if source.text.count("\n") > LARGE_SOURCE_LINES else "-O2"
+    return (level, *CFLAGS)
 
 
 class BuildError(RuntimeError):
@@ -71,7 +83,9 @@ def compiler() -> str | None:
     return None
 
 
+@functools.cache
 def _versions() -> str:
+    """The versions that enter every entry's name (read once per process: 5 ms a read)."""
     out = []
     for pkg in ("pcbf_rt", "casadi", "daqp"):
         try:
@@ -85,7 +99,7 @@ def entry_name(source: Source, cc: str) -> str:
     """The cache entry's name for ``source`` built by ``cc`` (module doc)."""
     h = hashlib.sha256(source.digest.encode())
     h.update(cc.encode())
-    h.update(" ".join(CFLAGS).encode())
+    h.update(" ".join(flags(source)).encode())
     h.update(_versions().encode())
     return h.hexdigest()[:32]
 
@@ -139,7 +153,7 @@ def build(source: Source) -> Built:
         src = Path(tmp) / "model.c"
         src.write_text(_digest_source(source, name), encoding="utf-8")
         out = Path(tmp) / "model.so"
-        cmd = [cc, *CFLAGS, "-I", str(runtime_dir()), str(src), "-o", str(out), "-lm"]
+        cmd = [cc, *flags(source), "-I", str(runtime_dir()), str(src), "-o", str(out), "-lm"]
         try:
             run = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
         except (OSError, subprocess.TimeoutExpired) as exc:

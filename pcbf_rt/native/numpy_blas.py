@@ -25,14 +25,15 @@ def _loaded_blas() -> list[Path]:
 
     paths: list[Path] = []
     try:
-        for line in Path("/proc/self/maps").read_text().splitlines():
-            part = line.split()[-1] if line.split() else ""
-            if "blas" in Path(part).name.lower() and part.startswith("/"):
-                p = Path(part)
-                if p not in paths:
-                    paths.append(p)
+        maps = Path("/proc/self/maps").read_text()
     except OSError:
-        pass
+        return paths
+    for line in maps.splitlines():
+        part = line.rpartition(" ")[2]
+        if part.startswith("/") and "blas" in part.rpartition("/")[2].lower():
+            p = Path(part)
+            if p not in paths:
+                paths.append(p)
     return paths
 
 

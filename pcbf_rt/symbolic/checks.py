@@ -19,9 +19,12 @@ if TYPE_CHECKING:
 SX = ca.SX
 
 
-def _groups(model: Model) -> dict[str, list[SX]]:
-    """The model's symbols by group (x, u, k, t, w, dt, flags)."""
-    return {
+def _groups(model: Model) -> dict[int, str]:
+    """The group (x, u, k, t, w, dt, imposed) of each of the model's symbols.
+
+    Keyed by the symbol's node (``element_hash``; the model keeps the symbols alive).
+    """
+    groups: dict[str, list[SX]] = {
         "x": ca.vertsplit(model.x) if model.x.numel() else [],
         "u": ca.vertsplit(model.u) if model.u.numel() else [],
         "k": [s for b in model.blocks for s in ca.vertsplit(b.sym)],
@@ -30,13 +33,14 @@ def _groups(model: Model) -> dict[str, list[SX]]:
         "dt": [model.dt],
         "imposed": list(model.flags.values()),
     }
+    return {s.element_hash(): g for g, syms in groups.items() for s in syms}
 
 
-def _check(model: Model, expr: SX, what: str, allowed: tuple[str, ...]) -> None:
-    groups = _groups(model)
+def _check(model: Model, expr: SX, what: str, allowed: tuple[str, ...],
+           groups: dict[int, str] | None = None) -> None:
+    index = _groups(model) if groups is None else groups
     for sym in ca.symvar(as_sx(expr)):
-        group = next((g for g, syms in groups.items() if any(ca.is_equal(sym, s) for s in syms)),
-                     None)
+        group = index.get(sym.element_hash())
         if group is None:
             raise ProblemError(f"{what} uses the symbol {sym.name()!r}, which is not a symbol of "
                                f"model {model.name!r} (declare it with Model.state, input, "
@@ -62,37 +66,40 @@ def check_dependence(model: Model) -> None:
         raise ProblemError(f"model {model.name!r}: add at least one barrier piece")
     if not model.blocks:
         raise ProblemError(f"model {model.name!r}: declare at least one parameter")
+    groups = _groups(model)
     for p in model.pieces:
         _scalar(p.expr, f"barrier piece {p.name!r}")
-        _check(model, p.expr, f"barrier piece {p.name!r}", ("x", "k", "t", "w"))
+        _check(model, p.expr, f"barrier piece {p.name!r}", ("x", "k", "t", "w"), groups)
     for c in model.rhos:
         _scalar(c.expr, f"parameter constraint {c.name!r}")
-        _check(model, c.expr, f"parameter constraint {c.name!r}", ("k", "t", "w"))
+        _check(model, c.expr, f"parameter constraint {c.name!r}", ("k", "t", "w"), groups)
     for L in model.lmis:
         n_r, n_c = L.R.shape
         if n_r != n_c or n_r < 1:
             raise ProblemError(f"LMI {L.name!r} must be a square matrix, got {n_r}×{n_c}")
-        _check(model, L.R, f"LMI {L.name!r}", ("k", "t"))
+        _check(model, L.R, f"LMI {L.name!r}", ("k", "t"), groups)
     row_groups = ("x", "k", "t", "w", "dt", "imposed")
     for p in model.pieces:
         for r in p.rows or ():
-            _check_row(model, r, f"row of barrier piece {p.name!r}", row_groups)
+            _check_row(model, r, f"row of barrier piece {p.name!r}", row_groups, groups)
     for c in model.rhos:
         for r in c.rows or ():
-            _check_row(model, r, f"row of parameter constraint {c.name!r}", row_groups)
+            _check_row(model, r, f"row of parameter constraint {c.name!r}", row_groups,
+                       groups)
     for e in model.extras:
-        _check_row(model, e.row, f"row {e.name!r}", row_groups)
+        _check_row(model, e.row, f"row {e.name!r}", row_groups, groups)
 
 
-def _check_row(model: Model, row: Row, what: str, allowed: tuple[str, ...]) -> None:
+def _check_row(model: Model, row: Row, what: str, allowed: tuple[str, ...],
+               groups: dict[int, str]) -> None:
     for part in (row.u, row.lo, row.hi):
         if part is not None and not isinstance(part, Mapping):
-            _check(model, as_sx(part), what, allowed)
+            _check(model, as_sx(part), what, allowed, groups)
     if isinstance(row.kdot, Mapping):
         for v in row.kdot.values():
-            _check(model, as_sx(v), what, allowed)
+            _check(model, as_sx(v), what, allowed, groups)
     elif row.kdot is not None:
-        _check(model, as_sx(row.kdot), what, allowed)
+        _check(model, as_sx(row.kdot), what, allowed, groups)
 
 
 def as_sx(value: Any) -> SX:
