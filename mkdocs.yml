@@ -38,7 +38,7 @@ validation:
 nav:
   - Getting started: index.md
   - Writing your own problem: guide.md
-  - Sample-exact rows and margins: design.md
+  - Sample-exact rows and margins: sampled.md
   - Choosing μ, α, γ and dt: tuning.md
   - Backends and engines: native.md
   - C export: export.md
@@ -48,6 +48,7 @@ nav:
   - CLI and config reference: cli.md
   - Validation sweeps: sweeps.md
   - Benchmarks: benchmarks.md
+  - Design notes: design.md
   - API reference:
       - SafetyFilter: api/filter.md
       - Symbolic models: api/model.md

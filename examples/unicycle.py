@@ -5,7 +5,7 @@ p_l = (px, py) + 0.2 (cos θ, sin θ) stays outside a keep-out disk of radius 1 
 parameter k ∈ R², and ρ(k, t) = (1 − 0.5)² − ‖k − c(t)‖² ≥ 0 keeps the real obstacle (radius
 0.5, centre c(t) = 0.8 (cos 0.4t, sin 0.4t)) inside the keep-out disk — a time-varying ρ
 whose ∂ρ/∂t takes both signs. No derivative and no sampled-data margin is written by hand:
-the filter keeps h ≥ 0 and ρ ≥ 0 at every sample by its one-step check (docs/design.md §5).
+the filter keeps h ≥ 0 and ρ ≥ 0 at every sample by its one-step check (docs/sampled.md).
 A go-to-goal reference shuttles between (−3, 0) and (3, 0) every 10 s.
 """
 

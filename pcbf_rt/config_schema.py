@@ -156,7 +156,7 @@ FILTER = Table((
     Key("guard", Boolean(), "keep every ρ ≥ 0 (λ_min ≥ 0) at every sample by backtracking "
         "the k-step", True),
     Key("sample_exact", Boolean(), "check the one-step conditions after each solve and tighten "
-        "the default rows by the measured truncation (docs/design.md §5)", True),
+        "the default rows by the measured truncation (docs/sampled.md)", True),
     Key("safe_tol", Number(gt=0), "a sample is safe if h, every ρ and every λ_min are ≥ "
         "−safe_tol", 1e-6),
     Key("max_refine_rounds", Integer(ge=0), "re-solves per step for LMI refinement and "

@@ -46,7 +46,7 @@ class RowSpec:
         owner: The piece, constraint or extra row it belongs to.
         kind: ``"piece"``, ``"rho"`` or ``"row"``.
         soft: Whether the infeasibility slack may relax it (docs/design.md §6).
-        checked: Whether the one-step check (and its margin) applies (docs/design.md §5).
+        checked: Whether the one-step check (and its margin) applies (docs/sampled.md).
         pattern: Which columns of z it may touch, length n_z.
         affine: Whether its one-step condition D is affine in z (a cut is then exact; a
             checked row only).

@@ -85,9 +85,9 @@ class SafetyFilter(NativeSteps):
                 raises :class:`~pcbf_rt.errors.UnsafeError` on a sample outside the safe set.
             solver_options: Shared tolerance / iteration / time budget.
             guard: Keep every parameter constraint ≥ −τ at every sample by backtracking the
-                k-step (docs/design.md §5).
+                k-step (docs/sampled.md).
             sample_exact: Check the one-step conditions after each solve and tighten the
-                default rows by the measured truncation (docs/design.md §5).
+                default rows by the measured truncation (docs/sampled.md).
             safe_tol: A sample is inside the safe set if h, every ρ_i and every λ_min R_l are
                 ≥ −safe_tol (> 0).
             max_refine_rounds: Most re-solves per step (LMI refinement and sample-exact
@@ -174,7 +174,7 @@ class SafetyFilter(NativeSteps):
     # ------------------------------------------------------------------ state
     @property
     def guard(self) -> bool:
-        """Whether the sample-exact guard backtracks the k-step (docs/design.md §5)."""
+        """Whether the sample-exact guard backtracks the k-step (docs/sampled.md)."""
         return self._guard.enabled
 
     @guard.setter

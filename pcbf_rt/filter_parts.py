@@ -51,7 +51,7 @@ def pool_rows(checked: int) -> int:
     return max(ROUNDS * min(checked, CUTS_PER_ROUND), checked)
 SAMPLE_TOL_ROWS = 10.0
 """The sample-exact tolerance ε on D is this many times the backend's row accuracy: a row the
-solver may miss by row_tol cannot be made exact by re-solving (docs/design.md §5)."""
+solver may miss by row_tol cannot be made exact by re-solving (docs/sampled.md)."""
 
 
 def as_program(problem: Any) -> Program:

@@ -19,7 +19,7 @@ trajectory's x, k and t in NumPy) and counted against the statuses the filter re
 summary gives: runs, samples, ``safe_runs`` (every sample inside the safe set),
 ``unsafe_samples``, ``unsafe_optimal`` (samples outside whose own step reported ``optimal``;
 the filter must never do that), ``unsafe_after_optimal`` (samples outside right after a step
-reported ``optimal``: the one-step guarantee of docs/design.md §5 broken),
+reported ``optimal``: the one-step guarantee of docs/sampled.md broken),
 ``infeasible_runs`` (a step ``relaxed`` or ``hold``: the QP had no solution) and
 ``unsafe_feasible_runs`` (runs that left the safe set without any such step).
 

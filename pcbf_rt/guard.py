@@ -1,4 +1,4 @@
-"""The sample-exact guard on the parameter step k⁺ = retract(k, dt·k̇) (docs/design.md §5).
+"""The sample-exact guard on the parameter step k⁺ = retract(k, dt·k̇) (docs/sampled.md).
 
 k is the filter's own state, so its constraints can be kept exactly at every sample: after the
 answer is chosen, the evaluator's one-step function gives every guard margin at k⁺ (ρ_i and

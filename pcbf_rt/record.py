@@ -48,7 +48,7 @@ class RecordSpec(NamedTuple):
         k: Parameter used, length n_k.
         w: Measured inputs, length n_w.
         u_ref: Reference input, length m.
-        margins: Sample-exact margins of the smooth rows (docs/design.md §5), length n_s.
+        margins: Sample-exact margins of the smooth rows (docs/sampled.md), length n_s.
         u: Safe input, length m.
         kdot: k̇ after the guard's scaling, length n_kd.
         pieces: Piece values h_j, length n_pieces.

@@ -1,4 +1,4 @@
-"""Sample-exact rows without hand-derived margins (docs/design.md §5).
+"""Sample-exact rows without hand-derived margins (docs/sampled.md).
 
 The rows of eq. 9 are continuous-time conditions: at a fixed step, under zero-order hold of u
 and k̇, the change of a piece h_j (or of a ρ_i) over one step differs from dt times its rate
@@ -46,7 +46,7 @@ from pcbf_rt.constraints.base import INF, BoolArray, FloatArray, Layout, RowBloc
 CUSHION = 0.25
 """Relative cushion on a margin: s_j = E_j·(1 + CUSHION) + ε. The truncation at the next
 step's answer differs by O(dt); without a cushion, margins carried over at exactly E_j needed
-a re-solve on most binding steps (docs/design.md §5)."""
+a re-solve on most binding steps (docs/sampled.md)."""
 OVERSHOOT = 0.5
 """A cut of a row whose one-step condition is not affine in z aims past its linearisation by
 this fraction of the violation: ∂D_j/∂z·(z' − z) + D_j(z) ≥ ε + OVERSHOOT·|D_j(z)|. Where the
@@ -55,7 +55,7 @@ falls about fourfold per round); aiming past it reaches D_j ≥ −ε within the
 budget. The cut of a row whose D_j is affine in z is exact and aims at ε: an overshoot would
 only over-tighten it — by a quarter of the leader's speed when a leader stops in the
 high-order cruise (a ρ linear in k whose rate jumps), which made that step infeasible
-(docs/design.md §5)."""
+(docs/sampled.md)."""
 ROUNDS = 6
 """Most cut rounds (re-solves) per step."""
 
@@ -157,7 +157,7 @@ class SampleExact:
         buffer — evaluated at this step's point. The last answer is within O(dt) of this one,
         so the first solve starts next to the exact set instead of wherever the plain row lets
         it run (on a concave ρ between two nearly opposite rows, without it the first answer
-        runs to |k̇| ≈ 12 and six rounds do not bring it back; docs/design.md §5).
+        runs to |k̇| ≈ 12 and six rounds do not bring it back; docs/sampled.md).
         """
         self.rounds = 0
         if self._used:

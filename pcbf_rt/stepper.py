@@ -1,4 +1,4 @@
-"""Fixed-step closed-loop simulation (docs/design.md §5).
+"""Fixed-step closed-loop simulation (docs/sampled.md).
 
 Every dt the filter is called once; the plant is integrated with classic RK4 under zero-order
 hold of u (time-varying plant data is evaluated inside the RK4 stages), and the filter advances

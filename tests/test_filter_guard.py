@@ -1,4 +1,4 @@
-"""The filter's ``guard`` switch (SafetyFilter argument and property; docs/design.md §5).
+"""The filter's ``guard`` switch (SafetyFilter argument and property; docs/sampled.md).
 
 Model: ẋ = u, h = k − x, ρ = 1 − k² with α_ρ = 10 and dt = 0.1, one-step check off, so the
 Euler ρ row alone lets k⁺ cross ρ = 0 (ρ is concave along the k-step). With the guard on, the

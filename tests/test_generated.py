@@ -3,7 +3,7 @@
 Every sample is re-evaluated from the trajectory alone. What must hold, run by run: no sample
 outside the safe set (h or ρ below −1e-6, the filter's ``safe_tol``) whose own step reported
 ``optimal``; none right after a step reported ``optimal`` (the one-step guarantee of
-docs/design.md §5: the plant here is the model's own RK4 step, its assumption); and a run
+docs/sampled.md: the plant here is the model's own RK4 step, its assumption); and a run
 that never met an infeasible step (``relaxed`` / ``hold``) stays inside the safe set at every
 sample. The default suite runs a bounded number of cases through hypothesis; the long
 campaign (≥ 2,000 runs) runs under the ``long`` marker.
@@ -58,7 +58,7 @@ def test_the_command_line_writes_a_summary_and_exits_0(tmp_path) -> None:
 @pytest.mark.long
 def test_long_campaign_of_user_problems() -> None:
     """2,000 seeded runs (≈ 3 minutes on two workers). At least 95 % stay safe at every
-    sample: the others meet an infeasible step first (a few per cent, docs/design.md §5:
+    sample: the others meet an infeasible step first (a few per cent, docs/sampled.md:
     double integrators closing on the obstacle faster than their α lets the barrier fall)."""
     out = campaign(2000, seed=0, workers=2)
     s = out["summary"]

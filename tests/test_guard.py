@@ -1,4 +1,4 @@
-"""The guard on k⁺ (pcbf_rt.guard; docs/design.md §5): backtrack when it helps, recover or
+"""The guard on k⁺ (pcbf_rt.guard; docs/sampled.md): backtrack when it helps, recover or
 report when it cannot, never freeze k into unsafety silently."""
 
 from __future__ import annotations

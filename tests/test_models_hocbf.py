@@ -2,7 +2,7 @@
 shipped scenarios, both engines step for step, and a real ``pcbf-rt replay`` subprocess.
 
 Safety tolerances: the filter guarantees each checked row's function stays ≥ −ε/γ (ε = 1e-7
-with DAQP, docs/design.md §5), and the margins it carries between steps (≥ ε) keep the
+with DAQP, docs/sampled.md), and the margins it carries between steps (≥ ε) keep the
 computed values ≥ 0 in practice. The limits are asserted at −1e-9, fifty times tighter than
 that guarantee and far above the rounding of positions of order 10 m (≈ 1e-15 per operation),
 so a regression in the one-step check shows instead of hiding in the tolerance.

@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "rover_clutter.toml"
 CLEARANCE_TOL = 1e-6
 """[m] The filter keeps h ≥ −ε/γ = −5e-8 and every ρ ≥ −τ ≈ −1e-8 at every sample
-(docs/design.md §5); with ∂σ_D/∂b ≈ 1 these move a position at most ≈ 1e-7 m past a
+(docs/sampled.md); with ∂σ_D/∂b ≈ 1 these move a position at most ≈ 1e-7 m past a
 hyperplane, so 1e-6 m covers them with a 10× reserve and nothing else."""
 GOAL_TOL = 0.05
 """[m] The reference law converges to the goal (≈ 7 mm left after 40 s); 5 cm says it got

@@ -1,4 +1,4 @@
-"""Sample-exact rows without hand margins (pcbf_rt.sampled; docs/design.md §5).
+"""Sample-exact rows without hand margins (pcbf_rt.sampled; docs/sampled.md).
 
 The test case is the unicycle of examples/unicycle.py: a look-ahead point kept out of a
 disk that must cover an orbiting obstacle (a time-varying ρ with ∂ρ/∂t of both signs). Without
@@ -64,7 +64,7 @@ def test_unicycle_around_an_orbiting_obstacle_is_safe_at_every_sample(margins: b
 def test_without_the_check_or_margins_the_loss_is_reported_never_silent() -> None:
     traj = _run(False, sample_exact=False)
     lost = (traj.h < -1e-6) | (traj.rho.min(axis=1) < -1e-6)
-    assert lost.sum() > 100  # h goes down to −4.2e-3, ρ to −2.0e-3 (docs/design.md §5)
+    assert lost.sum() > 100  # h goes down to −4.2e-3, ρ to −2.0e-3 (docs/sampled.md)
     status = np.array(traj.status)
     # every sample outside the safe set is a step reported unsafe, none as optimal
     assert not np.any(lost[:-1] & (status[:-1] == "optimal"))

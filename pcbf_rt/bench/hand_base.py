@@ -20,7 +20,7 @@ o_j = OVERSHOOT where D_j is not affine in z and o_j = 0 where it is (the cut is
 the library's, which marks such rows ``RowSpec.affine``), written round-robin (slot = cuts
 written this step mod n_pool); once row j has a cut, its own row is lifted (lower bound −∞)
 for the rest of the step, its cuts standing for it. The step is the library's rule
-(docs/design.md §5) with its constants:
+(docs/sampled.md) with its constants:
 
 1. fill the rows (which restores the lifted ones); empty the pool (the slots written at the
    last step back to 0, (−∞, ∞));

@@ -15,7 +15,7 @@ between active and inactive:
   inside the unit ball) and p_max·I − P ⪰ 0, as eigen-cut rows with their refinement rows.
 
 The linear pieces are exact under zero-order hold; the quadratic h is made sample-exact by the
-library's one-step check (docs/design.md §5).
+library's one-step check (docs/sampled.md).
 """
 
 from __future__ import annotations

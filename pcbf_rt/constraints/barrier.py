@@ -6,7 +6,7 @@ A piece gives its value and Jacobians as Python callables; the callable evaluato
     ∂h_j/∂x·g(x)·u + ∂h_j/∂k·k̇ ≥ −∂h_j/∂x·f(x) − ∂h_j/∂t − α(h_j) + c_j·dt + s_j,
 
 with c_j ≥ 0 an optional user margin and s_j the sample-exact margin the filter measures
-(docs/design.md §5). h = min_j h_j; a piece is imposed while h_j ≤ min_i h_i + δ_j.
+(docs/sampled.md). h = min_j h_j; a piece is imposed while h_j ≤ min_i h_i + δ_j.
 Models that need rows of their own (a better discretisation) use the symbolic front end
 (:class:`pcbf_rt.symbolic.Row`).
 """

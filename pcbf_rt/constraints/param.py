@@ -5,7 +5,7 @@ The callable evaluator (:mod:`pcbf_rt.callables`) writes each constraint's row
     ∂ρ_i/∂k·k̇ ≥ −∂ρ_i/∂t − α_ρ(ρ_i) + c_i·dt + s_i,
 
 with c_i ≥ 0 an optional user margin and s_i the measured sample-exact margin. ∂ρ_i/∂t may
-have either sign: the sample-exact check and the guard see ρ_i at t + dt (docs/design.md §5).
+have either sign: the sample-exact check and the guard see ρ_i at t + dt (docs/sampled.md).
 """
 
 from __future__ import annotations

@@ -38,7 +38,7 @@ satisfies); (iii) the rest is exactly linear. Dividing by dt, the row is
 which tends to eq. 9 as dt → 0. One row (not one per sign of aᵀṖf): near-duplicate rows break
 OSQP's polishing and DAQP's active set (``docs/lmi.md`` §3). With
 ``sampled=False`` the barrier gets the default row of eq. 9 instead, made sample-exact by the
-library's one-step check (docs/design.md §5).
+library's one-step check (docs/sampled.md).
 
 Defaults (the measurements behind them are in ``docs/lmi.md``): μ = 0.2, γ_h = γ_R = 5,
 κ = 5, ten refinement rows per LMI. A small μ lets the ellipse grow fast, the state runs to
@@ -145,7 +145,7 @@ def make_model(
         lqr_R: LQR input weight for k(0) (default 1).
         b0: Initial b (paper: 1e-6).
         sampled: The sampled-data barrier row (default) or the default row of eq. 9 made
-            sample-exact by the library (docs/design.md §5).
+            sample-exact by the library (docs/sampled.md).
         rate_limit: κ of the rate limit |Ṗ_l| ≤ κ [1/s] (module doc).
 
     Returns:

@@ -13,7 +13,7 @@ and two functions of it, built here once per model:
   (eq. 25), q = (−2W·u_ref, 0), and one finiteness checksum;
 * ``next``: at the answer z = (u, k̇), the one-step condition D = (φ⁺ − φ)/dt + α(φ) of every
   checked row and its truncation E = (row value at z) − D, with φ⁺ at x̂⁺ = RK4(x, u, dt),
-  k⁺ = retract(k, dt·k̇), t + dt and the worst next w (docs/design.md §5); the guard margins
+  k⁺ = retract(k, dt·k̇), t + dt and the worst next w (docs/sampled.md); the guard margins
   ρ_i(k⁺) and λ_min R(k⁺) (2×2 in closed form, larger R as vec R(k⁺)); k⁺ and x̂⁺;
 * ``cut``: ∂D/∂z of the pieces' and ρ rows at z, the coefficients of the sample-exact cuts
   (:mod:`pcbf_rt.sampled`). A checked row's sparsity pattern is its own joined with its cut's,
@@ -183,7 +183,7 @@ def derive(model: Model, W: ca.DM) -> Derived:
     for p, e, imp, r in zip(model.pieces, h, on, degrees, strict=True):
         if p.rows is None:
             phi = e
-            for j in range(1, r):  # the high-order chain (docs/design.md §8)
+            for j in range(1, r):  # the high-order chain (docs/hocbf.md)
                 a_j = p.alphas[j - 1] if j <= len(p.alphas) else alpha
                 nxt = (ca.mtimes(ca.jacobian(phi, sy.x), f) + ca.jacobian(phi, sy.t)
                        + rate_term(model, phi, p.name) + a_j(phi))

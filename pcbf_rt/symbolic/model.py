@@ -201,7 +201,7 @@ class Model:
             rate: Its rate: the name of another measured input that is its derivative (e.g.
                 range and range rate), or bounds (lo, hi) on the rate. The rows use it where
                 a function of time would use ∂/∂t, and the sample-exact check takes the worst
-                next value these bounds allow (docs/design.md §5).
+                next value these bounds allow (docs/sampled.md).
 
         Returns:
             The scalar symbol.
@@ -243,7 +243,7 @@ class Model:
             sampled_margin: Constant c_j ≥ 0 [1/s²] added as c_j·dt to the default row.
             rows: Custom rows replacing the default row of eq. 9 (docs/design.md §3).
             sample_exact: Check the one-step condition after each solve and cut the row where
-                it misses (docs/design.md §5); default: on for the default row, off for custom
+                it misses (docs/sampled.md); default: on for the default row, off for custom
                 rows (which carry their own discretisation). A default row that is exact by
                 construction (h affine in (x, k, t), constant f and g, a Euclidean k, no
                 measured input) is never checked: it needs nothing more.
