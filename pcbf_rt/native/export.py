@@ -41,7 +41,7 @@ if TYPE_CHECKING:
     from pcbf_rt.config import Scenario
     from pcbf_rt.filter import SafetyFilter
 
-EXPORT_FILES = ("blas.c", "workspace.c", "fallback.c", "filter.c", "replay.c",
+EXPORT_FILES = ("blas.c", "blas_gemv.c", "workspace.c", "fallback.c", "filter.c", "replay.c",
                 "malloc_count.c", "Makefile")
 """Files of ``csrc/export/`` copied into every export."""
 

@@ -31,7 +31,7 @@ DAQP_LIB ?= libdaqp.a
 DAQP_INC = -I$(DAQP_CSRC)/include
 
 RUNTIME = runtime.c pcbf.h linalg.c eig.c lmi.c sampled.c guard.c solve.c step.c \
-          blas.c workspace.c fallback.c filter.c
+          blas.c blas_gemv.c workspace.c fallback.c filter.c
 
 .PHONY: all clean check-daqp
 all: libpcbf_filter.a replay
