@@ -466,6 +466,7 @@ def test_a_long_replay_streams_in_chunks_and_writes_what_a_whole_one_does(
     """With chunks of 100 samples the CSV and summary equal those of one in-memory run, and
     no chunk the writer ever held was larger (the trajectory never lived in memory whole)."""
     from pcbf_rt import cli as cli_module
+    from pcbf_rt import replay_run
 
     sizes: list[int] = []
     real_write = outputs.CsvStream.write
@@ -479,7 +480,7 @@ def test_a_long_replay_streams_in_chunks_and_writes_what_a_whole_one_does(
                             str(tmp_path / "whole")]) == 0
     assert sizes == [1501]
     sizes.clear()
-    monkeypatch.setattr(cli_module, "IN_MEMORY_STEPS", 100)
+    monkeypatch.setattr(replay_run, "IN_MEMORY_STEPS", 100)
     assert cli_module.main(["replay", "acc_sudden_stop", "--no-plot", "--quiet", "--out",
                             str(tmp_path / "chunked")]) == 0
     assert max(sizes) == 100 and sum(sizes) == 1501

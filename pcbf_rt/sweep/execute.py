@@ -185,7 +185,7 @@ def execute(plan: SweepPlan, case: Case, scenario: Scenario, t0: float) -> Outco
 def _run(scenario: Scenario, flt: SafetyFilter, builder: Any,
          keep: list[Trajectory] | None) -> float:
     """The replay's fixed-step run on ``flt`` (reset to k0); returns its wall time [s]."""
-    from pcbf_rt.cli import IN_MEMORY_STEPS
+    from pcbf_rt.replay_run import IN_MEMORY_STEPS
     from pcbf_rt.stepper import simulate
 
     def on_chunk(chunk: Trajectory) -> None:
