@@ -145,7 +145,7 @@ def test_the_cli_writes_an_export_and_says_what_differs_from_the_config(tmp_path
     run = cli(["export", "lmi_step_reference", "--out", str(tmp_path / "e")])
     assert run.returncode == 0, run.stderr
     assert run.stderr == ""
-    assert run.stdout.startswith(f"lmi_step_reference: wrote 22 files to {tmp_path / 'e'} "
+    assert run.stdout.startswith(f"lmi_step_reference: wrote 23 files to {tmp_path / 'e'} "
                                  "(filter.backend = 'piqp': the exported filter solves with "
                                  "DAQP); build with: make -C ")
     files = {p.name for p in (tmp_path / "e").iterdir()}

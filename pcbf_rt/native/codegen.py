@@ -24,7 +24,7 @@ if TYPE_CHECKING:
 PLACEHOLDER = "pcbfgenprefix_"
 """Stands for the prefix until the source's hash is known."""
 RUNTIME_FILES = ("runtime.c", "pcbf.h", "linalg.c", "eig.c", "lmi.c", "sampled.c", "guard.c",
-                 "solve.c", "step.c")
+                 "solve.c", "step.c", "state.c")
 """The runtime's files (runtime.c includes the others)."""
 MODEL_FUNCTIONS = ("rows", "next", "cut")
 

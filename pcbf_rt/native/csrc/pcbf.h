@@ -4,7 +4,8 @@
  * the QP's row blocks, the checked rows, its LMIs) arrives at init as an int array
  * (pcbf_cfg, filled from pcbf_rt/native/engine.py), and the model's three evaluation
  * functions (rows, next, cut), which CasADi generates per model into a small shared object,
- * as function pointers. Every runtime function is static except the entry points of step.c.
+ * as function pointers. Every runtime function is static except the entry points of step.c
+ * and state.c.
  *
  * DAQP is reached in one of two ways:
  *  - linked into a Python process: the C functions that the installed `daqp` extension

@@ -7,3 +7,4 @@
 #include "guard.c"
 #include "solve.c"
 #include "step.c"
+#include "state.c"

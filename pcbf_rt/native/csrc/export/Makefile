@@ -30,7 +30,7 @@ DAQP_OBJ := $(patsubst $(DAQP_CSRC)/src/%.c,daqp/%.o,$(DAQP_SRC))
 DAQP_LIB ?= libdaqp.a
 DAQP_INC = -I$(DAQP_CSRC)/include
 
-RUNTIME = runtime.c pcbf.h linalg.c eig.c lmi.c sampled.c guard.c solve.c step.c \
+RUNTIME = runtime.c pcbf.h linalg.c eig.c lmi.c sampled.c guard.c solve.c step.c state.c \
           blas.c blas_gemv.c workspace.c fallback.c filter.c
 
 .PHONY: all clean check-daqp
