@@ -26,7 +26,10 @@ from pcbf_rt.schema import REQUIRED, Boolean, Integer, Key, Number, Numbers, Spe
 
 def _spec_of(p: inspect.Parameter) -> Spec:
     ann, default = p.annotation, p.default
-    kind = ann if isinstance(ann, type) else type(default) if default is not p.empty else float
+    if ann is not p.empty and isinstance(ann, type):
+        kind: type = ann
+    else:  # unannotated (Parameter.empty is itself a class): the default says the type
+        kind = type(default) if default is not p.empty else float
     if isinstance(ann, str):
         kind = {"float": float, "int": int, "bool": bool, "str": str}.get(ann, type(default))
     if kind is bool:
