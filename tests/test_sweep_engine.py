@@ -67,7 +67,7 @@ def test_a_serial_sweep_runs_each_config_once_and_writes_its_table(tmp_path: Pat
         4, 2, 2, 0, 0)
     assert result.engine == "serial" and result.workers == 1 and not result.interrupted
     assert result.redraws == (0, 0)
-    assert result.rows[0]["case"] in (0, 1) and result.rows[1]["case"] in (2, 3)  # one per config
+    assert [r["case"] for r in result.rows] == [0, 2]  # each config as its first case
     assert [r["status"] for r in result.rows] == ["pass", "fail"]
     assert [r["limits.v_max"] for r in result.rows] == [4.0, 0.001]
     assert result.rows[1]["violations"] > 0 and result.rows[0]["violations"] == 0

@@ -55,3 +55,17 @@ def test_a_structure_key_changes_with_what_is_compiled_in() -> None:
     for changed in ({"model.mu": 0.2}, {"scenario.dt": 0.02}, {"filter.backend": "osqp"},
                     {"signals.leader.positions": [2.0, 11.0]}, {"filter.guard": False}):
         assert key(**changed) != same, changed
+
+
+def test_two_cases_of_one_config_each_run_as_themselves() -> None:
+    """Cases 0 and 1 draw the same config (the only random entry is a constant): a run of
+    case 0 is case 0 whether both were validated here or neither was."""
+    plan = parse_sweep({"base": "acc_sudden_stop", "grid": {"model.mu": [0.1]},
+                        "random": {"samples": 2, "scenario.horizon": 0.3}}, "s.toml",
+                       ROOT / "configs")
+    first, second = execute.validate(plan, 0), execute.validate(plan, 1)
+    assert first.key == second.key
+    assert execute.run(plan, 0, first.key).row["case"] == 0
+    assert execute.run(plan, 1, second.key).row["case"] == 1
+    execute.forget()
+    assert execute.run(plan, 0, first.key).row["case"] == 0

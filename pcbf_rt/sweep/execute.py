@@ -48,7 +48,7 @@ DROPPED = ("scenario", "description", "config", "versions")
 """Summary fields that are the same for every case or name the file: not in the table."""
 
 _lock = threading.Lock()
-_validated: OrderedDict[str, tuple[Case, Scenario]] = OrderedDict()
+_validated: OrderedDict[tuple[str, int], tuple[Case, Scenario]] = OrderedDict()
 _reads: dict[tuple[str, str, tuple[str, ...]], frozenset[str] | None] = {}
 _local = threading.local()
 
@@ -120,7 +120,7 @@ def validate(plan: SweepPlan, index: int, done: frozenset[str] = frozenset()
         return Invalid(index, f"{plan.source}: case {index}: {type(exc).__name__}: {exc}")
     if case.key not in done:
         with _lock:
-            _validated[case.key] = (case, scenario)
+            _validated[case.key, index] = (case, scenario)
             while len(_validated) > KEEP:
                 _validated.popitem(last=False)
     return Validated(index, case.key, case.label, case.values, case.redraws_safe,
@@ -139,7 +139,7 @@ def run(plan: SweepPlan, index: int, key: str) -> Outcome:
     """Phase 2: run case ``index`` (validated in phase 1 with key ``key``)."""
     t0 = time.perf_counter()
     with _lock:
-        kept = _validated.pop(key, None)
+        kept = _validated.pop((key, index), None)
     if kept is None:
         kept = resolve(plan, index)
         if kept[0].key != key:
