@@ -58,7 +58,7 @@ SHIPPED = sorted(p.stem for p in (ROOT / "configs").glob("*.toml"))
 CHAOTIC = {"lmi_two_tone"}
 """Scenarios whose closed loop amplifies DAQP's last-bit rounding (module doc)."""
 DEFAULT = {"acc_sudden_stop", "acc_stop_and_go", "hocbf_sudden_stop", "lmi_double_integrator",
-           "lmi_two_tone", "rover_clutter"}
+           "lmi_two_tone"}
 EXPORTED = [pytest.param(n, id=n, marks=() if n in DEFAULT else pytest.mark.long)
             for n in SHIPPED]
 TOL = 1e-9
