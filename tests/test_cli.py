@@ -407,6 +407,8 @@ def _on_terminal(args: list[str]) -> tuple[int, str]:
     return code, b"".join(chunks).decode("utf-8", "replace")
 
 
+# two 150,000-step replays on a terminal (≈ 16 s); test_replay_run covers the bar itself
+@pytest.mark.long
 def test_progress_bar_on_a_terminal_for_long_runs(tmp_path: Path) -> None:
     """The bar appears once a run has lasted a second: 150,000 steps last ≳ 2 s on either
     engine (the plant's RK4 step alone is ≈ 10 µs a step); 30,000 native steps did not."""

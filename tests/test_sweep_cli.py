@@ -170,6 +170,8 @@ def _wait(proc: subprocess.Popen, out: Path, rows: int, limit: float = 120) -> l
     raise AssertionError(f"fewer than {rows} cases after {limit} s")
 
 
+# a two-worker cluster run three times (≈ 25 s); test_sweep_engine covers resume in-process
+@pytest.mark.long
 def test_resume_after_a_killed_worker_and_an_interrupt_has_every_case_once(tmp_path) -> None:
     sweep = write(tmp_path / "slow.toml", SLOW)
     out = tmp_path / "out"
