@@ -12,10 +12,16 @@ from __future__ import annotations
 import ctypes
 import gc
 import os
+import sys
 
+import numpy as np
 import pytest
 
+from pcbf_rt.backends import SolverOptions
 from pcbf_rt.backends._quiet import SilencedOutput
+from pcbf_rt.backends.base import QpStatus
+from pcbf_rt.backends.osqp_ import OsqpBackend
+from pcbf_rt.compiler import QpData
 
 _libc = ctypes.CDLL(None)
 
@@ -84,3 +90,35 @@ def test_its_descriptors_are_closed_when_collected() -> None:
     for fd in fds:
         with pytest.raises(OSError):
             os.fstat(fd)
+
+
+def test_the_python_streams_are_silenced_too_and_restored(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """Under capsys, sys.stdout is not descriptor 1: text printed through the interpreter's
+    stream (as OSQP prints) must vanish as well, and only for the given descriptors."""
+    out, err = sys.stdout, sys.stderr
+    with SilencedOutput((1,)):
+        print("hidden")
+        print("kept", file=sys.stderr)
+    assert (sys.stdout, sys.stderr) == (out, err)
+    print("after")
+    cap = capsys.readouterr()
+    assert (cap.out, cap.err) == ("after\n", "kept\n")
+    with SilencedOutput((1, 2), enabled=False):
+        print("loud")
+    assert capsys.readouterr().out == "loud\n"
+
+
+def test_a_quiet_osqp_solve_prints_nothing_into_a_replaced_stdout(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """An interior optimum makes OSQP print "Polishing not needed" through sys.stdout."""
+    qp = QpData(2.0 * np.eye(1), np.ones((1, 1), bool))
+    qp.q[:] = [-0.6]
+    qp.A[:] = [[1.0]]
+    qp.lo[:], qp.hi[:] = -1.0, 1.0
+    for quiet in (True, False):
+        be = OsqpBackend(SolverOptions(quiet=quiet))
+        be.setup(qp)
+        assert be.solve() is QpStatus.SOLVED
+        text = capsys.readouterr().out
+        assert ("Polishing not needed" in text) is not quiet, text
