@@ -20,8 +20,10 @@ from pcbf_rt.compiler import QpData
 from pcbf_rt.errors import BackendError
 
 # quadprog is an exact active-set method (rounding only, 1e-16 measured); clarabel, osqp
-# (polished) and piqp are asked for eps = 1e-9 and land within 2e-10 of the minimiser here.
-SOLVERS = [("quadprog", 1e-12), ("clarabel", 1e-9), ("osqp", 1e-9), ("piqp", 1e-8)]
+# (polished), piqp and proxqp are asked for eps = 1e-9 and land within 2e-10 of the minimiser
+# here (proxqp 8e-11 measured).
+SOLVERS = [("quadprog", 1e-12), ("clarabel", 1e-9), ("osqp", 1e-9), ("piqp", 1e-8),
+           ("proxqp", 1e-9)]
 
 
 def _qp() -> QpData:

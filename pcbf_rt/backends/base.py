@@ -76,7 +76,8 @@ class Backend(ABC):
 
     Attributes:
         name: Registry name of the backend.
-        z: Solution of the last solve, shape (n_z,).
+        z: Solution of the last solve, shape (n_z,); unspecified after a solve that did not
+            return :attr:`QpStatus.SOLVED` (a solver may leave its last iterate there).
         iterations: Iterations reported by the solver for the last solve.
         error: Description of the last failure ('' after a successful solve).
     """
