@@ -51,18 +51,18 @@ class NativeSteps(FilterParts):
     def _native_call(self, x: Any, u_ref: Any, tf: float, w: Any) -> FloatArray:
         """The whole call after the time check (module doc)."""
         try:  # a float64 vector of the right length: copied as it is, checked in C
-            self._x_flat[:] = memoryview(x)
+            self._x_flat[:] = x  # through the buffer protocol, no memoryview object made
         except (TypeError, ValueError, NotImplementedError):
             check_vector(x, self._n_x, "x", self._x, self._x_flat)
         try:
-            self._uref_flat[:] = memoryview(u_ref)
+            self._uref_flat[:] = u_ref
         except (TypeError, ValueError, NotImplementedError):
             check_vector(u_ref, self._n_u, "u_ref", self._uref, self._uref_flat)
         if self._n_w or w is not None:
             try:
                 if not self._n_w:
                     raise TypeError
-                self._w_flat[:] = memoryview(w)
+                self._w_flat[:] = w
             except (TypeError, ValueError, NotImplementedError):
                 check_measured(w, self.layout, self._w, self._w_scratch)
         self._t[0] = tf

@@ -126,15 +126,30 @@ def test_a_moving_wall_gives_the_python_engines_records_step_for_step() -> None:
     np.testing.assert_array_equal(nat.k, py.k)
 
 
-@pytest.mark.parametrize("form", ["lists", "python floats", "float32", "integers"])
+def _strided(a: np.ndarray) -> np.ndarray:
+    view = np.repeat(a, 2)[::2]
+    assert view.strides == (2 * a.itemsize,)  # every other float64 of a longer buffer
+    return view
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    b = a.copy()
+    b.setflags(write=False)
+    return b
+
+
+@pytest.mark.parametrize("form", ["lists", "python floats", "float32", "integers", "strided",
+                                  "read-only"])
 def test_every_accepted_argument_form_gives_the_float64_step(form: str) -> None:
     """Arguments that are not float64 vectors of the right length go through the Python
-    checks into the same buffers: the same step, bit for bit."""
+    checks into the same buffers, and float64 vectors that are strided views or read-only
+    are copied as they are: the same step, bit for bit."""
     ref, flt = _native(_wall), _native(_wall)
     x, u_ref, w = np.array([0.0]), np.array([1.0]), np.array([2.0])
     convert = {"lists": lambda a: a.tolist(), "python floats": lambda a: float(a[0]),
                "float32": lambda a: a.astype(np.float32),
-               "integers": lambda a: a.astype(np.int64)}[form]
+               "integers": lambda a: a.astype(np.int64), "strided": _strided,
+               "read-only": _read_only}[form]
     for i in range(5):
         t = i * DT
         expect = ref(x, u_ref, t, w)
