@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import os
 import sys
 from pathlib import Path
 
@@ -13,6 +14,14 @@ from pcbf_rt import SafetyFilter, simulate
 from pcbf_rt.models import acc
 
 sys.path.insert(0, str(Path(__file__).parent))
+
+if os.environ.get("PYTHONDONTWRITEBYTECODE"):
+    # The suite starts many Python subprocesses (the CLI, examples, exports, sweeps); each
+    # would compile every module it imports again. They share one bytecode cache instead,
+    # kept under .pytest_cache rather than beside the sources.
+    del os.environ["PYTHONDONTWRITEBYTECODE"]
+    os.environ.setdefault("PYTHONPYCACHEPREFIX",
+                          str(Path(__file__).resolve().parents[1] / ".pytest_cache" / "pyc"))
 
 BACKENDS = ("daqp", "osqp", "proxsuite", "piqp")
 STEP_SIZES = (0.01, 0.001)
