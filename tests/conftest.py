@@ -16,12 +16,12 @@ from pcbf_rt.models import acc
 sys.path.insert(0, str(Path(__file__).parent))
 
 if os.environ.get("PYTHONDONTWRITEBYTECODE"):
-    # The suite starts many Python subprocesses (the CLI, examples, exports, sweeps); each
-    # would compile every module it imports again. They share one bytecode cache instead,
-    # kept under .pytest_cache rather than beside the sources.
+    # The suite starts many Python subprocesses (the CLI, examples, exports, sweeps); with
+    # bytecode writing off, each would compile every pcbf_rt module it imports again (an
+    # editable install has no precompiled modules). The first one writes them, as Python
+    # does by default, and the rest read them. (A PYTHONPYCACHEPREFIX would move every
+    # installed package's bytecode out of reach too, and compile all of it once more.)
     del os.environ["PYTHONDONTWRITEBYTECODE"]
-    os.environ.setdefault("PYTHONPYCACHEPREFIX",
-                          str(Path(__file__).resolve().parents[1] / ".pytest_cache" / "pyc"))
 
 BACKENDS = ("daqp", "osqp", "proxsuite", "piqp")
 STEP_SIZES = (0.01, 0.001)
