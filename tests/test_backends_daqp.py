@@ -18,6 +18,7 @@ from importlib.metadata import version
 import numpy as np
 import pytest
 from reference_qp import solve_reference
+from small_qps import infeasible, strictly_convex, unbounded, update
 
 from pcbf_rt.backends import QpStatus, SolverOptions
 from pcbf_rt.backends.daqp_ import PRIMAL_TOL, DaqpBackend
@@ -30,22 +31,6 @@ EXACT = 1e-12
 PATHS = pytest.mark.parametrize("direct", [True, False], ids=["c-api", "model"])
 
 
-def _qp() -> QpData:
-    qp = QpData(np.array([[4.0, 1.0], [1.0, 2.0]]), np.array([[1, 0], [1, 1], [1, 1]], bool))
-    qp.q[:] = [-1.0, -6.0]
-    qp.A[:] = [[1.0, 0.0], [1.0, 1.0], [-1.0, 1.0]]
-    qp.lo[:] = [-np.inf, -1.0, -2.0]
-    qp.hi[:] = [0.5, 1.5, np.inf]
-    return qp
-
-
-def _update(qp: QpData) -> None:
-    """New cost, a changed general row and a changed bound, written in place."""
-    qp.q[:] = [-8.0, 1.0]
-    qp.A[2, :] = [-2.0, 1.0]
-    qp.lo[2] = -1.5
-
-
 def _reference(qp: QpData) -> np.ndarray:
     z = solve_reference(qp.P, qp.q, qp.A, qp.lo, qp.hi)
     assert z is not None
@@ -54,7 +39,7 @@ def _reference(qp: QpData) -> np.ndarray:
 
 @PATHS
 def test_both_paths_reach_the_exact_minimiser_and_agree_bit_for_bit(direct: bool) -> None:
-    qp = _qp()
+    qp = strictly_convex()
     be = DaqpBackend(direct=direct)
     be.setup(qp)
     assert be.direct is direct
@@ -62,18 +47,18 @@ def test_both_paths_reach_the_exact_minimiser_and_agree_bit_for_bit(direct: bool
     np.testing.assert_allclose(be.z, [-0.875, 2.375], rtol=0, atol=EXACT)
     assert be.iterations >= 1  # the active row had to be added to the empty working set
     other = DaqpBackend(direct=not direct)
-    other.setup(_qp())
+    other.setup(strictly_convex())
     assert other.solve() is QpStatus.SOLVED
     assert np.array_equal(be.z, other.z)  # the same C code on the same data
 
 
 @PATHS
 def test_an_in_place_update_is_seen_by_the_warm_solve(direct: bool) -> None:
-    qp = _qp()
+    qp = strictly_convex()
     be = DaqpBackend(direct=direct)
     be.setup(qp)
     assert be.solve() is QpStatus.SOLVED
-    _update(qp)
+    update(qp)
     assert be.solve() is QpStatus.SOLVED
     ref = _reference(qp)
     np.testing.assert_allclose(be.z, ref, rtol=0, atol=EXACT)
@@ -87,11 +72,7 @@ def test_an_in_place_update_is_seen_by_the_warm_solve(direct: bool) -> None:
 @PATHS
 def test_an_infeasible_qp_maps_to_infeasible_and_the_next_solve_starts_again(
         direct: bool) -> None:
-    qp = QpData(2.0 * np.eye(1), np.ones((2, 1), bool))
-    qp.q[:] = [-0.6]  # min (u − 0.3)²
-    qp.A[:] = [[1.0], [1.0]]
-    qp.lo[:] = [1.0, -np.inf]
-    qp.hi[:] = [np.inf, -1.0]  # u ≥ 1 and u ≤ −1
+    qp = infeasible()
     be = DaqpBackend(direct=direct)
     be.setup(qp)
     assert be.solve() is QpStatus.INFEASIBLE
@@ -121,10 +102,7 @@ def test_a_non_convex_hessian_is_refused_at_setup() -> None:
 
 def test_an_unbounded_qp_is_an_error() -> None:
     """P singular and z1 free: the cost −z1 decreases without bound."""
-    qp = QpData(np.diag([2.0, 0.0]), np.array([[1, 0]], bool))
-    qp.q[:] = [0.0, -1.0]
-    qp.A[:] = [[1.0, 0.0]]
-    qp.lo[:], qp.hi[:] = -1.0, 1.0
+    qp = unbounded()
     be = DaqpBackend(SolverOptions(max_iter=200))
     be.setup(qp)
     assert be.solve() is QpStatus.ERROR
@@ -133,7 +111,7 @@ def test_an_unbounded_qp_is_an_error() -> None:
 
 @PATHS
 def test_solutions_land_in_the_buffer_given_at_setup(direct: bool) -> None:
-    qp = _qp()
+    qp = strictly_convex()
     out = np.full(2, np.nan)
     be = DaqpBackend(direct=direct)
     be.setup(qp, out=out)
@@ -142,12 +120,12 @@ def test_solutions_land_in_the_buffer_given_at_setup(direct: bool) -> None:
     np.testing.assert_allclose(out, [-0.875, 2.375], rtol=0, atol=EXACT)
     with pytest.raises(SolverError, match=r"^daqp: the solution buffer must be 2 contiguous "
                                           r"float64$"):
-        DaqpBackend(direct=direct).setup(_qp(), out=np.zeros(3))
+        DaqpBackend(direct=direct).setup(strictly_convex(), out=np.zeros(3))
 
 
 @PATHS
 def test_a_dropped_warm_start_gives_the_same_answer(direct: bool) -> None:
-    qp = _qp()
+    qp = strictly_convex()
     be = DaqpBackend(direct=direct)
     be.setup(qp)
     assert be.solve() is QpStatus.SOLVED

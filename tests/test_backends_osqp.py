@@ -18,6 +18,7 @@ import sys
 import numpy as np
 import pytest
 from reference_qp import solve_reference
+from small_qps import infeasible, strictly_convex, unbounded
 
 from pcbf_rt.backends import QpStatus, SolverOptions
 from pcbf_rt.backends.osqp_ import OsqpBackend
@@ -30,26 +31,8 @@ from pcbf_rt.errors import SolverError
 POLISHED = 1e-9
 
 
-def _qp() -> QpData:
-    qp = QpData(np.array([[4.0, 1.0], [1.0, 2.0]]), np.array([[1, 0], [1, 1], [1, 1]], bool))
-    qp.q[:] = [-1.0, -6.0]
-    qp.A[:] = [[1.0, 0.0], [1.0, 1.0], [-1.0, 1.0]]
-    qp.lo[:] = [-np.inf, -1.0, -2.0]
-    qp.hi[:] = [0.5, 1.5, np.inf]
-    return qp
-
-
-def _infeasible() -> QpData:
-    qp = QpData(2.0 * np.eye(1), np.ones((2, 1), bool))
-    qp.q[:] = [-0.6]  # min (u − 0.3)²
-    qp.A[:] = [[1.0], [1.0]]
-    qp.lo[:] = [1.0, -np.inf]
-    qp.hi[:] = [np.inf, -1.0]  # u ≥ 1 and u ≤ −1
-    return qp
-
-
 def test_polishing_reaches_the_exact_minimiser() -> None:
-    qp = _qp()
+    qp = strictly_convex()
     be = OsqpBackend()
     be.setup(qp)
     assert be.solve() is QpStatus.SOLVED and be.error == ""
@@ -58,7 +41,7 @@ def test_polishing_reaches_the_exact_minimiser() -> None:
 
 
 def test_an_in_place_update_is_seen_by_the_warm_solve() -> None:
-    qp = _qp()
+    qp = strictly_convex()
     be = OsqpBackend()
     be.setup(qp)
     assert be.solve() is QpStatus.SOLVED
@@ -72,7 +55,7 @@ def test_an_in_place_update_is_seen_by_the_warm_solve() -> None:
 
 
 def test_a_value_outside_the_fixed_pattern_is_an_error_naming_it() -> None:
-    qp = _qp()
+    qp = strictly_convex()
     be = OsqpBackend()
     be.setup(qp)
     qp.A[0, 1] = 1.0  # row 0's pattern is column 0 only
@@ -82,7 +65,7 @@ def test_a_value_outside_the_fixed_pattern_is_an_error_naming_it() -> None:
 
 
 def test_infeasible_maps_to_infeasible_and_the_next_solve_recovers() -> None:
-    qp = _infeasible()
+    qp = infeasible()
     be = OsqpBackend(SolverOptions(max_iter=200))
     be.setup(qp)
     assert be.solve() is QpStatus.INFEASIBLE
@@ -94,10 +77,7 @@ def test_infeasible_maps_to_infeasible_and_the_next_solve_recovers() -> None:
 
 def test_an_unbounded_qp_is_an_error() -> None:
     """P singular and z1 free: the cost −z1 decreases without bound (dual infeasible)."""
-    qp = QpData(np.diag([2.0, 0.0]), np.array([[1, 0]], bool))
-    qp.q[:] = [0.0, -1.0]
-    qp.A[:] = [[1.0, 0.0]]
-    qp.lo[:], qp.hi[:] = -1.0, 1.0
+    qp = unbounded()
     be = OsqpBackend(SolverOptions(max_iter=200))
     be.setup(qp)
     assert be.solve() is QpStatus.ERROR
@@ -113,7 +93,7 @@ def test_crossed_bounds_are_refused_at_setup() -> None:
 
 
 def test_a_cold_restart_gives_the_same_answer() -> None:
-    qp = _qp()
+    qp = strictly_convex()
     be = OsqpBackend()
     be.setup(qp)
     assert be.solve() is QpStatus.SOLVED

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from reference_qp import solve_reference
+from small_qps import infeasible, strictly_convex, unbounded, update
 
 from pcbf_rt.backends import QpStatus, SolverOptions
 from pcbf_rt.backends.piqp_ import PiqpBackend
@@ -25,31 +26,20 @@ from pcbf_rt.compiler import QpData
 TOL = 1e-9
 
 
-def _qp() -> QpData:
-    qp = QpData(np.array([[4.0, 1.0], [1.0, 2.0]]), np.array([[1, 0], [1, 1], [1, 1]], bool))
-    qp.q[:] = [-1.0, -6.0]
-    qp.A[:] = [[1.0, 0.0], [1.0, 1.0], [-1.0, 1.0]]
-    qp.lo[:] = [-np.inf, -1.0, -2.0]
-    qp.hi[:] = [0.5, 1.5, np.inf]
-    return qp
-
-
 def test_the_minimiser_to_the_solvers_tolerance() -> None:
     be = PiqpBackend()
-    be.setup(_qp())
+    be.setup(strictly_convex())
     assert be.solve() is QpStatus.SOLVED and be.error == ""
     np.testing.assert_allclose(be.z, [-0.875, 2.375], rtol=0, atol=TOL)
     assert be.iterations > 0
 
 
 def test_an_in_place_update_is_seen_by_the_next_solve() -> None:
-    qp = _qp()
+    qp = strictly_convex()
     be = PiqpBackend()
     be.setup(qp)
     assert be.solve() is QpStatus.SOLVED
-    qp.q[:] = [-8.0, 1.0]
-    qp.A[2, :] = [-2.0, 1.0]
-    qp.lo[2] = -1.5
+    update(qp)
     assert be.solve() is QpStatus.SOLVED
     assert np.array_equal(be._G, qp.A) and be._G.flags.f_contiguous
     ref = solve_reference(qp.P, qp.q, qp.A, qp.lo, qp.hi)
@@ -59,7 +49,7 @@ def test_an_in_place_update_is_seen_by_the_next_solve() -> None:
 @pytest.mark.parametrize(("max_iter", "expected"), [(4000, 250), (30, 30)])
 def test_settings_bound_the_iterations_and_tighten_the_gap(max_iter: int, expected: int) -> None:
     be = PiqpBackend(SolverOptions(eps=1e-7, max_iter=max_iter))
-    be.setup(_qp())
+    be.setup(strictly_convex())
     s = be._solver.settings
     assert s.max_iter == expected  # at most 250 whatever the shared budget
     assert s.eps_abs == 1e-7 and s.check_duality_gap
@@ -86,11 +76,7 @@ def test_a_row_free_on_both_sides_is_accepted_and_its_notice_silenced(
 
 
 def test_an_infeasible_qp_maps_to_infeasible_and_the_next_solve_recovers() -> None:
-    qp = QpData(2.0 * np.eye(1), np.ones((2, 1), bool))
-    qp.q[:] = [-0.6]
-    qp.A[:] = [[1.0], [1.0]]
-    qp.lo[:] = [1.0, -np.inf]
-    qp.hi[:] = [np.inf, -1.0]  # u ≥ 1 and u ≤ −1
+    qp = infeasible()
     be = PiqpBackend()
     be.setup(qp)
     assert be.solve() is QpStatus.INFEASIBLE
@@ -101,10 +87,7 @@ def test_an_infeasible_qp_maps_to_infeasible_and_the_next_solve_recovers() -> No
 
 def test_an_unbounded_qp_is_an_error() -> None:
     """P singular and z1 free: the cost −z1 decreases without bound (dual infeasible)."""
-    qp = QpData(np.diag([2.0, 0.0]), np.array([[1, 0]], bool))
-    qp.q[:] = [0.0, -1.0]
-    qp.A[:] = [[1.0, 0.0]]
-    qp.lo[:], qp.hi[:] = -1.0, 1.0
+    qp = unbounded()
     be = PiqpBackend(SolverOptions(max_iter=200))
     be.setup(qp)
     assert be.solve() is QpStatus.ERROR

@@ -15,40 +15,29 @@ import numpy as np
 import proxsuite
 import pytest
 from reference_qp import solve_reference
+from small_qps import infeasible, strictly_convex, unbounded, update
 
 from pcbf_rt.backends import QpStatus, SolverOptions
 from pcbf_rt.backends.proxsuite_ import ProxsuiteBackend
-from pcbf_rt.compiler import QpData
 
 # ProxQP stops when residuals and the duality gap are below eps = 1e-9 (absolute); with
 # P's condition number ≈ 2.6 the error in z is of that order (2e-10 measured): 1e-8.
 TOL = 1e-8
 
 
-def _qp() -> QpData:
-    qp = QpData(np.array([[4.0, 1.0], [1.0, 2.0]]), np.array([[1, 0], [1, 1], [1, 1]], bool))
-    qp.q[:] = [-1.0, -6.0]
-    qp.A[:] = [[1.0, 0.0], [1.0, 1.0], [-1.0, 1.0]]
-    qp.lo[:] = [-np.inf, -1.0, -2.0]
-    qp.hi[:] = [0.5, 1.5, np.inf]
-    return qp
-
-
 def test_the_minimiser_to_the_solvers_tolerance() -> None:
     be = ProxsuiteBackend()
-    be.setup(_qp())
+    be.setup(strictly_convex())
     assert be.solve() is QpStatus.SOLVED and be.error == ""
     np.testing.assert_allclose(be.z, [-0.875, 2.375], rtol=0, atol=TOL)
 
 
 def test_an_in_place_update_is_seen_by_the_warm_solve() -> None:
-    qp = _qp()
+    qp = strictly_convex()
     be = ProxsuiteBackend()
     be.setup(qp)
     assert be.solve() is QpStatus.SOLVED
-    qp.q[:] = [-8.0, 1.0]
-    qp.A[2, :] = [-2.0, 1.0]
-    qp.lo[2] = -1.5
+    update(qp)
     assert be.solve() is QpStatus.SOLVED
     ref = solve_reference(qp.P, qp.q, qp.A, qp.lo, qp.hi)
     np.testing.assert_allclose(be.z, ref, rtol=0, atol=TOL)
@@ -58,7 +47,7 @@ def test_an_in_place_update_is_seen_by_the_warm_solve() -> None:
 @pytest.mark.parametrize(("max_iter", "expected"), [(4000, 300), (50, 50)])
 def test_settings_check_the_gap_and_bound_the_iterations(max_iter: int, expected: int) -> None:
     be = ProxsuiteBackend(SolverOptions(eps=1e-7, max_iter=max_iter))
-    be.setup(_qp())
+    be.setup(strictly_convex())
     s = be._solver.settings
     assert s.max_iter == expected  # at most 300 whatever the shared budget
     assert s.check_duality_gap and s.eps_duality_gap_abs == 1e-7 and s.eps_abs == 1e-7
@@ -67,11 +56,7 @@ def test_settings_check_the_gap_and_bound_the_iterations(max_iter: int, expected
 
 
 def test_an_infeasible_qp_is_not_solved_and_the_next_solve_starts_cold() -> None:
-    qp = QpData(2.0 * np.eye(1), np.ones((2, 1), bool))
-    qp.q[:] = [-0.6]  # min (u − 0.3)²
-    qp.A[:] = [[1.0], [1.0]]
-    qp.lo[:] = [1.0, -np.inf]
-    qp.hi[:] = [np.inf, -1.0]  # u ≥ 1 and u ≤ −1
+    qp = infeasible()
     be = ProxsuiteBackend(SolverOptions(max_iter=100))
     be.setup(qp)
     status = be.solve()
@@ -87,10 +72,7 @@ def test_an_infeasible_qp_is_not_solved_and_the_next_solve_starts_cold() -> None
 
 def test_an_unbounded_qp_is_an_error() -> None:
     """P singular and z1 free: the cost −z1 decreases without bound (dual infeasible)."""
-    qp = QpData(np.diag([2.0, 0.0]), np.array([[1, 0]], bool))
-    qp.q[:] = [0.0, -1.0]
-    qp.A[:] = [[1.0, 0.0]]
-    qp.lo[:], qp.hi[:] = -1.0, 1.0
+    qp = unbounded()
     be = ProxsuiteBackend(SolverOptions(max_iter=200))
     be.setup(qp)
     assert be.solve() is QpStatus.ERROR
