@@ -14,12 +14,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 
 from pcbf_rt.constraints.base import INF, BoolArray, FloatArray, Layout, RowBlock
 from pcbf_rt.errors import ProblemError
+
+if TYPE_CHECKING:  # scipy.sparse costs ≈ 0.5 s of import; only the sparse backends need it
+    import scipy.sparse as sp
 
 IntArray = np.ndarray
 
@@ -92,6 +95,8 @@ class QpData:
 
     def csc_matrix(self) -> sp.csc_matrix:
         """Return A as a CSC matrix with the fixed pattern (explicit zeros kept)."""
+        import scipy.sparse as sp
+
         data = np.empty(self.csc_gather.size)
         self.csc_data(data)
         return sp.csc_matrix((data, self.csc_indices.copy(), self.csc_indptr.copy()),

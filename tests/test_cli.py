@@ -18,7 +18,6 @@ import shutil
 import struct
 import subprocess
 import sys
-import tempfile
 import tomllib
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -60,12 +59,6 @@ SUMMARY_FIELDS = {"scenario", "description", "config", "model", "backend", "dt",
                   "wall_s"}
 
 
-# Fresh interpreters: cache bytecode outside the repository so that the many short CLI
-# processes do not each recompile pcbf_rt (the sandbox sets PYTHONDONTWRITEBYTECODE).
-ENV = {"PYTHONPYCACHEPREFIX": str(Path(tempfile.gettempdir()) / "pcbf_rt_test_pycache"),
-       "PYTHONDONTWRITEBYTECODE": ""}
-
-
 @dataclass
 class Run:
     code: int
@@ -80,8 +73,7 @@ def cli(*args: str, script: bool = False, cwd: Path | None = None, timeout: floa
         cmd = [SCRIPT, *args]
     else:
         cmd = [sys.executable, "-m", "pcbf_rt", *args]
-    env = {**os.environ, **ENV}
-    p = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, timeout=timeout, env=env)
+    p = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, timeout=timeout)
     return Run(p.returncode, p.stdout, p.stderr)
 
 
@@ -389,8 +381,7 @@ def _on_terminal(args: list[str]) -> tuple[int, str]:
     master, slave = pty.openpty()
     try:
         proc = subprocess.Popen([sys.executable, "-m", "pcbf_rt", *args], stdin=subprocess.DEVNULL,
-                                stdout=subprocess.DEVNULL, stderr=slave,
-                                env={**os.environ, **ENV})
+                                stdout=subprocess.DEVNULL, stderr=slave)
         os.close(slave)
         chunks = []
         while True:
@@ -451,6 +442,18 @@ def test_help_and_version() -> None:
         assert option in run.out
     run = cli("--version", script=True)
     assert run.code == 0 and run.out.startswith("pcbf-rt 0.")
+
+
+def test_a_dense_replay_never_imports_scipy_sparse(tmp_path: Path) -> None:
+    """scipy.sparse costs about half a second of a replay's start; only the sparse backends
+    (OSQP) and the SDP baselines need it, so a DAQP replay must not import it."""
+    code = ("import sys; from pcbf_rt import cli; "
+            f"code = cli.main(['replay', 'acc_sudden_stop', '--out', {str(tmp_path)!r}, "
+            "'--no-plot', '--quiet']); "
+            "print(code, 'scipy.sparse' in sys.modules)")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.stdout.split() == ["0", "False"], (p.stdout, p.stderr)
+    assert (tmp_path / "acc_sudden_stop" / "summary.json").is_file()
 
 
 # ------------------------------------------------------------------ long runs and step limits

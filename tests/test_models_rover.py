@@ -12,11 +12,9 @@ InputError naming its coordinates. The engine is the environment's (``PCBF_RT_EN
 from __future__ import annotations
 
 import math
-import os
 import re
 import subprocess
 import sys
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -194,10 +192,8 @@ def test_a_bad_config_is_one_error_line_from_the_cli(edit: Callable[[str], str],
     key or coordinates."""
     bad = tmp_path / "rover_bad.toml"
     bad.write_text(edit(CONFIG.read_text()))
-    env = {**os.environ, "PYTHONPYCACHEPREFIX": str(Path(tempfile.gettempdir())
-                                                    / "pcbf_rt_test_pycache")}
     p = subprocess.run([sys.executable, "-m", "pcbf_rt", "check", str(bad)],
-                       capture_output=True, text=True, timeout=120, env=env)
+                       capture_output=True, text=True, timeout=120)
     assert p.returncode == 2, (p.returncode, p.stdout, p.stderr)
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1, p.stderr

@@ -51,7 +51,6 @@ import math
 
 import casadi as ca
 import numpy as np
-import scipy.linalg
 
 from pcbf_rt.constraints.base import FloatArray
 from pcbf_rt.constraints.lmi_layout import DEFAULT_N_REFINE
@@ -87,6 +86,8 @@ def lqr(Q: object = None, R: object = None) -> tuple[FloatArray, FloatArray]:
     """
     Qm = np.eye(2) if Q is None else np.asarray(Q, dtype=np.float64).reshape(2, 2)
     Rm = np.eye(1) if R is None else np.asarray(R, dtype=np.float64).reshape(1, 1)
+    import scipy.linalg  # imported here: a replay that never asks for the LQR gain skips it
+
     P = scipy.linalg.solve_continuous_are(A, B, Qm, Rm)
     P = 0.5 * (P + P.T)
     K = np.linalg.solve(Rm, B.T @ P)
