@@ -106,6 +106,38 @@ def test_make_model_defaults_and_lqr_initialisation() -> None:
                           for n in ("eig0", "eig1", "lambda_min_exact", "rounds"))
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.floats(0.01, 100.0), st.floats(-0.99, 0.99), st.floats(0.0, 100.0),
+       st.floats(0.01, 100.0))
+def test_lqr_solves_the_riccati_equation_and_stabilises(q11, corr, q22, r) -> None:
+    """On random weights (Q PSD with q11 > 0, R > 0): the Riccati residual is at rounding
+    level relative to the data (1e-12 of the largest of |Q|, |P|²/r: the solver's backward
+    error is a few hundred ulps of those), P is symmetric positive definite, and A − BK is
+    Hurwitz."""
+    q12 = corr * math.sqrt(q11 * q22)
+    Q, R = np.array([[q11, q12], [q12, q22]]), np.array([[r]])
+    P, K = lmi.lqr(Q, R)
+    residual = lmi.A.T @ P + P @ lmi.A - P @ lmi.B @ lmi.B.T @ P / r + Q
+    scale = max(np.abs(Q).max(), np.abs(P).max() ** 2 / r, 1.0)
+    assert np.abs(residual).max() <= 1e-12 * scale
+    assert P[0, 1] == P[1, 0] and np.linalg.eigvalsh(P).min() > 0.0
+    np.testing.assert_allclose(K, lmi.B.T @ P / r, rtol=1e-14)
+    assert np.linalg.eigvals(lmi.A - lmi.B @ K).real.max() < 0.0
+
+
+@pytest.mark.parametrize(("Q", "R", "want"), [
+    ([[0.0, 0.0], [0.0, 1.0]], 1.0, r"lqr_Q = .*positive semidefinite with q11 > 0"),
+    ([[1.0, 2.0], [2.0, 1.0]], 1.0, r"lqr_Q = .*positive semidefinite"),
+    ([[1.0, 0.5], [0.0, 1.0]], 1.0, r"lqr_Q = .*symmetric"),
+    ([[1.0, math.nan], [math.nan, 1.0]], 1.0, r"lqr_Q = .*finite"),
+    (None, 0.0, r"lqr_R = 0.0: must be a finite number > 0"),
+    (None, -math.inf, r"lqr_R = -inf"),
+])
+def test_bad_lqr_weights_are_named(Q, R, want) -> None:
+    with pytest.raises(ProblemError, match=want):
+        lmi.make_model(lqr_Q=None if Q is None else np.array(Q), lqr_R=R)
+
+
 def test_violations_and_ellipse_helpers() -> None:
     t = np.arange(4) * 0.1
     x = np.array([[0.0, 0.0], [1.0, 0.0], [1.0 + 1e-6, 0.0], [-1.2, 3.0]])

@@ -51,6 +51,7 @@ import math
 
 import casadi as ca
 import numpy as np
+import scipy.linalg
 
 from pcbf_rt.constraints.base import FloatArray
 from pcbf_rt.constraints.lmi_layout import DEFAULT_N_REFINE
@@ -78,16 +79,28 @@ def lqr(Q: object = None, R: object = None) -> tuple[FloatArray, FloatArray]:
     """Continuous-time LQR of (A, B): the Riccati solution P and the gain K = R⁻¹BᵀP.
 
     Args:
-        Q: State weight, shape (2, 2), SPD (default I).
+        Q: State weight, shape (2, 2), symmetric positive semidefinite with q11 > 0 (the
+            position weighted, so that (A, Q) is detectable; default I).
         R: Input weight, scalar or shape (1, 1), > 0 (default 1).
 
     Returns:
         (P, K) with shapes (2, 2) and (1, 2).
+
+    Raises:
+        ProblemError: If Q or R is not finite or not of the kind above.
     """
     Qm = np.eye(2) if Q is None else np.asarray(Q, dtype=np.float64).reshape(2, 2)
     Rm = np.eye(1) if R is None else np.asarray(R, dtype=np.float64).reshape(1, 1)
-    import scipy.linalg  # imported here: a replay that never asks for the LQR gain skips it
-
+    r = float(Rm[0, 0])
+    if not (math.isfinite(r) and r > 0.0):
+        raise ProblemError(f"lqr_R = {r!r}: must be a finite number > 0")
+    q11, q12, q21, q22 = (float(v) for v in Qm.ravel())
+    scale = max(abs(q11), abs(q22), 1.0)
+    if not all(map(math.isfinite, (q11, q12, q21, q22))) or abs(q12 - q21) > 1e-12 * scale:
+        raise ProblemError(f"lqr_Q = {Qm.tolist()}: must be a finite symmetric 2×2 matrix")
+    if not (q11 > 0.0 and q22 >= 0.0 and q11 * q22 - q12 * q12 >= -1e-12 * scale * scale):
+        raise ProblemError(f"lqr_Q = {Qm.tolist()}: must be positive semidefinite with "
+                           "q11 > 0 (the position weighted)")
     P = scipy.linalg.solve_continuous_are(A, B, Qm, Rm)
     P = 0.5 * (P + P.T)
     K = np.linalg.solve(Rm, B.T @ P)
