@@ -287,6 +287,27 @@ def test_fixed_rate_loop_writes_its_results(tmp_path: Path) -> None:
     assert "| acc_sinusoid_ramp_leader | native |" in js.with_suffix(".md").read_text()
 
 
+def test_host_jitter_control_writes_its_results(tmp_path: Path) -> None:
+    """A short run of benchmarks/host_jitter.py: one record per size with every call counted,
+    ordered percentiles, a workload that grows with its target, and the machine recorded."""
+    _run([sys.executable, str(ROOT / "benchmarks" / "host_jitter.py"), "--p50-us", "2", "8",
+          "--calls", "600", "--rounds", "3", "--out", str(tmp_path)], tmp_path)
+    (js,) = tmp_path.glob("*-host-jitter.json")  # <date>-<machine>-host-jitter
+    doc = json.loads(js.read_text())
+    small, large = doc["records"]
+    assert [r["target_p50_us"] for r in doc["records"]] == [2.0, 8.0] and small["n"] < large["n"]
+    for r in doc["records"]:
+        assert r["calls"] == 600
+        assert 0 < r["p50_us"] <= r["p90_us"] <= r["p99_us"] <= r["p999_us"] <= r["max_us"]
+        assert r["p99_over_p50"] == pytest.approx(r["p99_us"] / r["p50_us"], rel=1e-12)
+    assert doc["gc"] == "on" and doc["machine"]["cores"] >= 1 and doc["machine"]["git"]
+    assert "| 8 | " in js.with_suffix(".md").read_text()
+    bad = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "host_jitter.py"),
+                          "--p50-us", "0", "--out", str(tmp_path)], capture_output=True,
+                         text=True, timeout=60)
+    assert bad.returncode == 2 and "--p50-us must be > 0" in bad.stderr
+
+
 def test_sample_exact_rounds_are_exercised_and_mirrored() -> None:
     """The unicycle replay cuts rows (re-solves) on some steps, so the floor's agreement above
     covers the cuts, the next step's predicted cuts, the margins' carry and the extra solves,
