@@ -132,9 +132,10 @@ LMI = ModelSpec(
             _LMI["n_refine"]),
         Key("predict", Boolean(), "a predicted cut per LMI along its null direction "
             "extrapolated from the last two steps (docs/lmi.md §2)", _LMI["predict"]),
-        Key("lqr_Q", Matrix(2, 2), "LQR state weight giving P(0), K(0) (default: identity)",
+        Key("lqr_Q", Matrix(2, 2), "LQR state weight giving P(0), K(0), symmetric positive "
+            "semidefinite with q11 > 0 (default: identity)", None),
+        Key("lqr_R", Matrix(1, 1), "LQR input weight giving P(0), K(0), > 0 (default: [[1]])",
             None),
-        Key("lqr_R", Matrix(1, 1), "LQR input weight giving P(0), K(0) (default: [[1]])", None),
         Key("b0", Number(gt=0), "b(0), the initial level of D_h (paper: 1e-6)", _LMI["b0"]),
         Key("sampled", Boolean(), "the hand-derived sampled-data barrier row (true) or the "
             "default row of eq. 9 made sample-exact by the library (false)", _LMI["sampled"]),
