@@ -440,3 +440,29 @@ def test_summarize_percentiles_and_misses() -> None:
     assert s["n"] == 1000 and s["max_us"] == 1000.0
     assert s["p50_us"] == pytest.approx(500.5)
     assert s["miss_10khz"] == pytest.approx(0.9) and s["miss_1khz"] == 0.0
+
+
+def test_the_period2_statistic_counts_alternation_and_not_smooth_input_or_one_jump() -> None:
+    """benchmarks/lmi_period2.py's statistic on made-up inputs: a smooth u has no run, an
+    alternating ±a on top of it is one run over the whole stretch with amplitude a (to the
+    smooth part's curvature), and a single jump of u is no run."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("lmi_period2",
+                                                  ROOT / "benchmarks" / "lmi_period2.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    t = np.arange(2000) * 1e-3
+    smooth = 0.5 + np.cos(6.0 * t)
+    assert mod.period2(smooth)["runs"] == 0
+    wobble = smooth.copy()
+    wobble[500:900] += 1e-4 * (-1.0) ** np.arange(400)
+    got = mod.period2(wobble)
+    # 400 wobbled samples touch Δ²u at 402 places: up to 401 consecutive sign changes
+    assert got["runs"] == 1 and 396 <= got["longest_run"] <= 401
+    # the smooth part adds at most its curvature: |Δ²u|/4 ≤ 36·dt²/4 ≈ 1e-5 of the amplitude
+    assert got["amplitude_median"] == pytest.approx(1e-4, abs=1e-5)
+    jump = smooth.copy()
+    jump[1000:] += 0.3
+    assert mod.period2(jump)["runs"] == 0
