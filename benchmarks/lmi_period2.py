@@ -9,7 +9,9 @@ A period-2 component of u shows as a second difference Δ²u_i = u_{i+1} − 2u_
 sign alternates from step to step. Reported per run: the steps inside runs of at least
 ``MIN_RUN`` consecutive alternations (|Δ²u| > ``FLOOR``, so rounding is not counted), how many
 such runs and the longest, the amplitude |u_i − (u_{i−1} + u_{i+1})/2| / 2 over those steps
-(median, p90 and max), and the steps not reported ``optimal``. An isolated jump of u_ref (the
+(median, p90 and max), and the steps not reported ``optimal``; for the shipped cut QP also
+max |u − u'| against the same run started from k(0) with P11 moved by one rounding
+(``numpy.nextafter``), which the oscillation amplifies. An isolated jump of u_ref (the
 step reference) alternates at most three times and is not counted as a run of its own, but a
 jump inside a run enters its amplitude (the max; the p90 stays clear of it).
 
@@ -67,12 +69,20 @@ def period2(u: np.ndarray) -> dict[str, Any]:
             "amplitude_max": float(inside.max()) if inside.size else 0.0}
 
 
-def _config_run(name: str, dt: float, model: dict[str, Any]) -> dict[str, Any]:
+def _config_run(name: str, dt: float, model: dict[str, Any], ulp: bool) -> dict[str, Any]:
     raw = tomllib.loads((ROOT / "configs" / f"{name}.toml").read_text(encoding="utf-8"))
     raw["model"].update(model)
-    traj = config.parse(raw, name, dt=dt).run()
-    return {"steps": int(traj.steps), **period2(traj.u[:-1, 0]),
-            "not_optimal": int(sum(s != "optimal" for s in traj.status[:-1]))}
+    scenario = config.parse(raw, name, dt=dt)
+    traj = scenario.run()
+    rec = {"steps": int(traj.steps), **period2(traj.u[:-1, 0]),
+           "not_optimal": int(sum(s != "optimal" for s in traj.status[:-1]))}
+    if ulp:  # the same run from k(0) with P11 one rounding up
+        k0 = [float(v) for v in traj.k[0]]
+        k0[1] = float(np.nextafter(k0[1], np.inf))
+        raw.setdefault("initial", {})["k"] = k0
+        other = config.parse(raw, name, dt=dt).run()
+        rec["max_du_one_ulp_k0"] = float(np.max(np.abs(other.u[:-1, 0] - traj.u[:-1, 0])))
+    return rec
 
 
 def _sdp_run(dt: float) -> dict[str, Any]:
@@ -83,20 +93,24 @@ def _sdp_run(dt: float) -> dict[str, Any]:
             "not_optimal": int(sum(s != "optimal" for s in traj.status[:-1]))}
 
 
+def _fmt(v: float | None) -> str:
+    return "–" if v is None else f"{v:.1e}"
+
+
 def markdown(doc: dict[str, Any]) -> str:
     """The results file's Markdown table."""
     lines = ["# Period-2 oscillation of u on the LMI example", "", *machine_lines(doc["machine"]),
              f"- a run: ≥ {doc['min_run']} consecutive sign alternations of Δ²u with "
              f"|Δ²u| > {doc['floor']:g}", "",
              "| config | dt s | filter | steps | steps in runs | runs | longest | amplitude "
-             "median | amplitude p90 | amplitude max | not optimal |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "median | amplitude p90 | amplitude max | not optimal | max \\|Δu\\|, k(0) one "
+             "rounding away |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in doc["records"]:
         lines.append(f"| {r['config']} | {r['dt']:g} | {r['variant']} | {r['steps']} | "
                      f"{r['period2_steps']} | {r['runs']} | {r['longest_run']} | "
                      f"{r['amplitude_median']:.1e} | {r['amplitude_p90']:.1e} | "
-                     f"{r['amplitude_max']:.1e} | "
-                     f"{r['not_optimal']} |")
+                     f"{r['amplitude_max']:.1e} | {r['not_optimal']} | "
+                     f"{_fmt(r.get('max_du_one_ulp_k0'))} |")
     return "\n".join(lines) + "\n"
 
 
@@ -114,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         for name in CONFIGS:
             for variant, model in VARIANTS.items():
                 records.append({"config": name, "dt": dt, "variant": f"cut QP, {variant}",
-                                **_config_run(name, dt, model)})
+                                **_config_run(name, dt, model, ulp=not model)})
         records.append({"config": "lmi_double_integrator", "dt": dt,
                         "variant": "exact SDP (Clarabel)", **_sdp_run(dt)})
     doc = {"schema": "pcbf_rt.lmi_period2/1", "machine": info, "min_run": MIN_RUN,
