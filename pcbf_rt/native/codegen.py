@@ -10,6 +10,7 @@ hash, so no two builds share a name inside a process (glibc exports a ``step``).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from dataclasses import dataclass
 from importlib import resources
@@ -44,8 +45,13 @@ class Source:
     digest: str
 
 
+@functools.cache
 def runtime_dir() -> Path:
-    """The directory of the C runtime's files."""
+    """The directory of the C runtime's files.
+
+    Found once per process: the lookup through importlib.resources is slow next to reading
+    the files, and every native filter's constructor hashes all ten of them.
+    """
     return Path(str(resources.files("pcbf_rt.native") / "csrc"))
 
 
@@ -59,8 +65,9 @@ def runtime_source() -> Source:
     """The runtime's translation unit."""
     body = f"#define PCBF_PREFIX {PLACEHOLDER}\n#include \"runtime.c\"\n"
     h = hashlib.sha256(body.encode())
+    root = runtime_dir()
     for name in RUNTIME_FILES:
-        h.update((runtime_dir() / name).read_bytes())
+        h.update((root / name).read_bytes())
     return _finish(body, h, "rt")
 
 
