@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from pcbf_rt import config, simulate
+from pcbf_rt import Trajectory, config, simulate
 from pcbf_rt.bench import machine
 from pcbf_rt.bench.report import machine_lines
 from pcbf_rt.models import lmi
@@ -69,13 +69,17 @@ def period2(u: np.ndarray) -> dict[str, Any]:
             "amplitude_max": float(inside.max()) if inside.size else 0.0}
 
 
+def _record(traj: Trajectory) -> dict[str, Any]:
+    """One run's steps, period-2 statistics and non-optimal steps."""
+    return {"steps": int(traj.steps), **period2(traj.u[:-1, 0]),
+            "not_optimal": int(sum(s != "optimal" for s in traj.status[:-1]))}
+
+
 def _config_run(name: str, dt: float, model: dict[str, Any], ulp: bool) -> dict[str, Any]:
     raw = tomllib.loads((ROOT / "configs" / f"{name}.toml").read_text(encoding="utf-8"))
     raw["model"].update(model)
-    scenario = config.parse(raw, name, dt=dt)
-    traj = scenario.run()
-    rec = {"steps": int(traj.steps), **period2(traj.u[:-1, 0]),
-           "not_optimal": int(sum(s != "optimal" for s in traj.status[:-1]))}
+    traj = config.parse(raw, name, dt=dt).run()
+    rec = _record(traj)
     if ulp:  # the same run from k(0) with P11 one rounding up
         k0 = [float(v) for v in traj.k[0]]
         k0[1] = float(np.nextafter(k0[1], np.inf))
@@ -87,10 +91,8 @@ def _config_run(name: str, dt: float, model: dict[str, Any], ulp: bool) -> dict[
 
 def _sdp_run(dt: float) -> dict[str, Any]:
     ref = lmi.reference()
-    traj = simulate(exact_filter(lmi.make_model(), dt), lmi.X0, lmi.HORIZON,
-                    lambda t: ref.value(t))
-    return {"steps": int(traj.steps), **period2(traj.u[:-1, 0]),
-            "not_optimal": int(sum(s != "optimal" for s in traj.status[:-1]))}
+    return _record(simulate(exact_filter(lmi.make_model(), dt), lmi.X0, lmi.HORIZON,
+                            lambda t: ref.value(t)))
 
 
 def _fmt(v: float | None) -> str:
