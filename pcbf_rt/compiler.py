@@ -21,7 +21,7 @@ import numpy as np
 from pcbf_rt.constraints.base import INF, BoolArray, FloatArray, Layout, RowBlock
 from pcbf_rt.errors import ProblemError
 
-if TYPE_CHECKING:  # scipy.sparse costs ≈ 0.5 s of import; only the sparse backends need it
+if TYPE_CHECKING:  # importing scipy.sparse is slow and only the sparse backends need it
     import scipy.sparse as sp
 
 IntArray = np.ndarray
