@@ -24,12 +24,14 @@ from pcbf_rt.native import results as R
 from pcbf_rt.record import StepRecord, StepStatus
 from pcbf_rt.sampled import shortfall_text
 
-STEP_BAD_NUMBERS, STEP_UNSAFE_RAISE, STEP_FALLBACK, STEP_BAD_INPUT = 1, 2, 3, 4
-"""The native step's non-zero outcomes (``csrc/pcbf.h``)."""
+STEP_BAD_NUMBERS, STEP_UNSAFE_RAISE, STEP_FALLBACK, STEP_BAD_INPUT, STEP_FLAGGED = 1, 2, 3, 4, 5
+"""The native step's non-zero outcomes (``csrc/pcbf.h``); ``STEP_FLAGGED``: done, and the
+record needs more than the common case's words (``results.FLAG``)."""
 QP_STATUSES = (QpStatus.SOLVED, QpStatus.INFEASIBLE, QpStatus.MAX_ITER, QpStatus.TIME_LIMIT,
                QpStatus.ERROR)
 """QpStatus by the native step's code."""
 _F64 = np.dtype(np.float64)
+_OPTIMAL = StepStatus.OPTIMAL  # looked up once: an enum member lookup is slow on the hot path
 
 
 class NativeSteps(FilterParts):
@@ -37,6 +39,7 @@ class NativeSteps(FilterParts):
 
     _results: memoryview[float]
     _w_flat: memoryview[float]
+    _t_flat: memoryview[float]
     _x_shape: tuple[int]
     _u_shape: tuple[int]
     _w_shape: tuple[int]
@@ -45,6 +48,7 @@ class NativeSteps(FilterParts):
         """Views the native call reads its results and argument shapes through."""
         self._results = flat_view(self._snap[self._spec.results])
         self._w_flat = flat_view(self._w)
+        self._t_flat = flat_view(self._t)
         self._x_shape, self._u_shape = (self._n_x,), (self._n_u,)
         self._w_shape = (self._n_w,) if self._n_w else (-1,)  # no w: never the fast path
 
@@ -65,15 +69,16 @@ class NativeSteps(FilterParts):
                 self._w_flat[:] = w
             except (TypeError, ValueError, NotImplementedError):
                 check_measured(w, self.layout, self._w, self._w_scratch)
-        self._t[0] = tf
+        self._t_flat[0] = tf
         nat = self._native
         assert nat is not None
         code = nat.step()
-        status, slack, error = StepStatus.OPTIMAL, 0.0, ""
         if code:
             status, slack, error = self._native_rare(code, tf, x, u_ref, w)
-        if self._results[R.FLAG] > 0.0:
-            status, error = self._native_flags(status, error)
+            if self._results[R.FLAG] > 0.0:
+                status, error = self._native_flags(status, error)
+        else:
+            status, slack, error = _OPTIMAL, 0.0, ""
         data = self._snap.copy()
         self._last, self._last_raw = None, (tf, data, status, slack, error)
         self._k_bytes[:] = self._k_next_bytes
@@ -129,4 +134,4 @@ class NativeSteps(FilterParts):
             return status, slack, error
         if code == STEP_UNSAFE_RAISE:
             raise UnsafeError(self._unsafe_text(tf, self._results[R.MARGIN]))
-        return StepStatus.OPTIMAL, 0.0, ""
+        return _OPTIMAL, 0.0, ""  # STEP_FLAGGED

@@ -81,7 +81,7 @@ class NativeStep:
         lib, pfx = runtime.lib, runtime.prefix
         self.runtime, self.model = runtime, model
         vp = C.c_void_p
-        self._step = self._fn(lib, f"{pfx}step", C.c_int, [vp])
+        self._step = self._fn(lib, f"{pfx}step_py", C.c_int, [vp])
         self._cont = self._fn(lib, f"{pfx}cont", C.c_int, [vp])
         self._finish = self._fn(lib, f"{pfx}finish", None, [vp, C.c_int])
         self._reset = self._fn(lib, f"{pfx}reset", C.c_int, [vp])

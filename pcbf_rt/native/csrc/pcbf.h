@@ -120,7 +120,9 @@ enum { ERR_NONE = 0, ERR_STATUS, ERR_NONFINITE, ERR_ROW, ERR_SETUP };
 /* Step outcomes returned to Python. */
 enum {
     STEP_DONE = 0, STEP_BAD_NUMBERS = 1, STEP_UNSAFE_RAISE = 2, STEP_FALLBACK = 3,
-    STEP_BAD_INPUT = 4 /* x, u_ref or w not finite: nothing done, Python names it */
+    STEP_BAD_INPUT = 4, /* x, u_ref or w not finite: nothing done, Python names it */
+    STEP_FLAGGED = 5    /* Python's entry only: done, and OUT_FLAG is set (the record needs
+                           more words than the common case) */
 };
 
 /* Layout of the results array written by every step (read by pcbf_rt/native/engine.py). */

@@ -216,13 +216,21 @@ PCBF_EXPORT void PCBF_API(finish)(void *handle, int extra_iterations) {
     pcbf_step_ns(st);
 }
 
+/* Python's entry: step, with STEP_DONE split by OUT_FLAG, so that the common case's answer
+ * is the return code alone (no read of the results from Python). */
+PCBF_EXPORT int PCBF_API(step_py)(void *handle) {
+    pcbf_state *st = (pcbf_state *)handle;
+    int code = PCBF_API(step)(handle);
+    return code == STEP_DONE && st->out[OUT_FLAG] > 0.0 ? STEP_FLAGGED : code;
+}
+
 /* Zero-argument entry points, one per slot: a ctypes call without arguments costs less than
  * half of one with a pointer argument, measured, so each filter claims a slot at init and
  * Python calls its slot's step (with the pointer argument when all slots are taken). */
 #define PCBF_SLOTS 64
 static pcbf_state *pcbf_slot[PCBF_SLOTS];
 #define PCBF_SLOT(i) \
-    PCBF_EXPORT int PCBF_API(step_##i)(void) { return PCBF_API(step)(pcbf_slot[i]); }
+    PCBF_EXPORT int PCBF_API(step_##i)(void) { return PCBF_API(step_py)(pcbf_slot[i]); }
 PCBF_SLOT(0)
 PCBF_SLOT(1)
 PCBF_SLOT(2)
