@@ -34,6 +34,7 @@ from pcbf_rt.record import InfeasiblePolicy, StepRecord, StepStatus
 __all__ = ["ENGINES", "SafetyFilter"]
 
 _INF = math.inf
+_OPTIMAL = StepStatus.OPTIMAL  # looked up once: an enum member lookup is slow on the hot path
 ENGINES = ("auto", "native", "python")
 """``auto``: native where it can run, else Python (saying why); ``native``: native or a
 ``ProblemError``; ``python``: the reference engine."""
@@ -139,7 +140,7 @@ class SafetyFilter(NativeSteps):
             self.backend, self.backend_name = make_backend(backend, solver_options), backend
         compile_parts(self, problem, solver_options, fallback_backend, max_refine_rounds,
                       guard, sample_exact, clock)
-        self._native = None
+        self._native = self._fast = None
         self.engine = "python: the reference engine (engine='python')"
         if engine != "python":
             self._attach_native(engine, clock)
@@ -147,6 +148,7 @@ class SafetyFilter(NativeSteps):
         self.reset(self._k0)
 
     def _attach_native(self, engine: str, clock: Callable[[], float]) -> None:
+        from pcbf_rt.native import pycall
         from pcbf_rt.native.build import BuildError
         from pcbf_rt.native.engine import attach, unsupported
 
@@ -169,7 +171,12 @@ class SafetyFilter(NativeSteps):
         blas = "" if nat.numpy_blas else (
             "; NumPy's BLAS not found: products by the step's own loops, which may round "
             "differently from the Python engine")
-        self.engine = f"native: one compiled call per step (model {nat.model.path}){blas}"
+        try:
+            self._fast = pycall.bind(self)
+            via = ""
+        except BuildError as exc:
+            via = f"; called through ctypes: {exc}"
+        self.engine = f"native: one compiled call per step (model {nat.model.path}){blas}{via}"
 
     # ------------------------------------------------------------------ state
     @property
@@ -255,6 +262,15 @@ class SafetyFilter(NativeSteps):
             tf = t
         else:
             tf = check_time(t, self._t_last)
+        fast = self._fast
+        if fast is not None:  # the native call as one builtin (pcbf_rt/native/pycall.py)
+            data = fast(x, u_ref, tf, w)
+            if data is not None:
+                if type(data) is int:
+                    return self._native_after(data, tf, x, u_ref, w)
+                self._last, self._last_raw = None, (tf, data, _OPTIMAL, 0.0, "")
+                self._t_last = tf
+                return data[self._u_slice]
         if self._native is not None:
             return self._native_call(x, u_ref, tf, w)
         check_vector(x, self._n_x, "x", self._x, self._x_flat)

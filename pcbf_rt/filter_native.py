@@ -74,11 +74,18 @@ class NativeSteps(FilterParts):
         assert nat is not None
         code = nat.step()
         if code:
-            status, slack, error = self._native_rare(code, tf, x, u_ref, w)
-            if self._results[R.FLAG] > 0.0:
-                status, error = self._native_flags(status, error)
-        else:
-            status, slack, error = _OPTIMAL, 0.0, ""
+            return self._native_after(code, tf, x, u_ref, w)
+        data = self._snap.copy()
+        self._last, self._last_raw = None, (tf, data, _OPTIMAL, 0.0, "")
+        self._k_bytes[:] = self._k_next_bytes
+        self._t_last = tf
+        return data[self._u_slice]
+
+    def _native_after(self, code: int, tf: float, x: Any, u_ref: Any, w: Any) -> FloatArray:
+        """The rest of a call whose step returned ``code`` ≠ 0: its rare path, then the step."""
+        status, slack, error = self._native_rare(code, tf, x, u_ref, w)
+        if self._results[R.FLAG] > 0.0:
+            status, error = self._native_flags(status, error)
         data = self._snap.copy()
         self._last, self._last_raw = None, (tf, data, status, slack, error)
         self._k_bytes[:] = self._k_next_bytes

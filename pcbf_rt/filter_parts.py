@@ -130,6 +130,7 @@ class FilterParts:
     _n_w: int
     _scratch_pair: tuple[Evaluator, Outputs]
     _native: NativeStep | None
+    _fast: Callable[[Any, Any, float, Any], Any] | None
     safe_tol: float
     deadline: float
     _last: StepRecord | None

@@ -31,6 +31,7 @@ from pcbf_rt.filter_native import (
     STEP_BAD_INPUT,
     STEP_BAD_NUMBERS,
     STEP_FALLBACK,
+    STEP_FLAGGED,
     STEP_UNSAFE_RAISE,
 )
 from pcbf_rt.record import StepRecord, StepStatus
@@ -102,7 +103,8 @@ def test_the_codes_match_the_native_header() -> None:
         assert name == "QP_" + status.name, (name, status)
     steps = enum("STEP_DONE")
     codes = {"STEP_BAD_NUMBERS": STEP_BAD_NUMBERS, "STEP_UNSAFE_RAISE": STEP_UNSAFE_RAISE,
-             "STEP_FALLBACK": STEP_FALLBACK, "STEP_BAD_INPUT": STEP_BAD_INPUT}
+             "STEP_FALLBACK": STEP_FALLBACK, "STEP_BAD_INPUT": STEP_BAD_INPUT,
+             "STEP_FLAGGED": STEP_FLAGGED}
     assert steps[0] == "STEP_DONE"
     assert {name: steps.index(name) for name in codes} == codes
 

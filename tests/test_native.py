@@ -284,7 +284,7 @@ def test_concurrent_first_builds_of_one_model_share_one_entry(tmp_path: Path) ->
     assert not list(cache.glob(".*"))  # no partial temporary file left behind
     with warnings.catch_warnings():
         warnings.simplefilter("error", NativeEngineWarning)
-        assert len(list(cache.glob("*.so"))) == 2  # the runtime and the model
+        assert len(list(cache.glob("*.so"))) == 3  # the runtime, the call builtin, the model
 
 
 def test_filters_beyond_the_fast_slots_run_the_same_step() -> None:

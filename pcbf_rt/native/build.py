@@ -99,7 +99,7 @@ def entry_name(source: Source, cc: str) -> str:
     """The cache entry's name for ``source`` built by ``cc`` (module doc)."""
     h = hashlib.sha256(source.digest.encode())
     h.update(cc.encode())
-    h.update(" ".join(flags(source)).encode())
+    h.update(" ".join((*flags(source), *source.include)).encode())
     h.update(_versions().encode())
     return h.hexdigest()[:32]
 
@@ -153,7 +153,8 @@ def build(source: Source) -> Built:
         src = Path(tmp) / "model.c"
         src.write_text(_digest_source(source, name), encoding="utf-8")
         out = Path(tmp) / "model.so"
-        cmd = [cc, *flags(source), "-I", str(runtime_dir()), str(src), "-o", str(out), "-lm"]
+        include = [arg for d in (str(runtime_dir()), *source.include) for arg in ("-I", d)]
+        cmd = [cc, *flags(source), *include, str(src), "-o", str(out), "-lm"]
         try:
             run = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
         except (OSError, subprocess.TimeoutExpired) as exc:

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import platform
+import sysconfig
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -38,11 +40,13 @@ class Source:
         text: The source (the runtime's files are #included from :func:`runtime_dir`).
         prefix: The prefix of every exported symbol.
         digest: SHA-256 of everything the build depends on in the source.
+        include: Further header directories of the build (``-I``).
     """
 
     text: str
     prefix: str
     digest: str
+    include: tuple[str, ...] = ()
 
 
 @functools.cache
@@ -55,10 +59,10 @@ def runtime_dir() -> Path:
     return Path(str(resources.files("pcbf_rt.native") / "csrc"))
 
 
-def _finish(body: str, h: Any, kind: str) -> Source:
+def _finish(body: str, h: Any, kind: str, include: tuple[str, ...] = ()) -> Source:
     digest = h.hexdigest()
     prefix = f"pcbf_{kind}_{digest[:16]}_"
-    return Source(body.replace(PLACEHOLDER, prefix), prefix, digest)
+    return Source(body.replace(PLACEHOLDER, prefix), prefix, digest, include)
 
 
 def runtime_source() -> Source:
@@ -69,6 +73,23 @@ def runtime_source() -> Source:
     for name in RUNTIME_FILES:
         h.update((root / name).read_bytes())
     return _finish(body, h, "rt")
+
+
+def pycall_source() -> Source | None:
+    """The native call as a CPython builtin (``csrc/pycall.c``); None without Python's headers.
+
+    Its hash covers the interpreter's version and extension ABI, and its headers' directory.
+    """
+    include = sysconfig.get_paths().get("include")
+    if not include or not (Path(include) / "Python.h").is_file():
+        return None
+    body = (f"/* CPython {platform.python_version()} "
+            f"{sysconfig.get_config_var('EXT_SUFFIX')} {include} */\n"
+            f"#define PCBF_PY_MODULE {PLACEHOLDER}mod\n#define PCBF_PY_DIGEST {PLACEHOLDER}digest\n"
+            "#include \"pycall.c\"\n")
+    h = hashlib.sha256(body.encode())
+    h.update((runtime_dir() / "pycall.c").read_bytes())
+    return _finish(body, h, "py", (include,))
 
 
 def model_source(parts: FilterParts) -> Source:
