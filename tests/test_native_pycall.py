@@ -45,9 +45,11 @@ def _replay(flt: SafetyFilter) -> list[tuple]:
 
 def test_the_call_is_one_builtin_where_cpython_headers_exist() -> None:
     flt = SafetyFilter(problems.unicycle_model(), dt=0.01, engine="native")
+    if codegen.pycall_source() is None:  # an interpreter without its headers: ctypes, named
+        assert flt._fast is None and flt.engine.endswith("(Python.h) are not installed")
+        return
     assert flt._fast is not None and type(flt._fast).__name__ == "builtin_function_or_method"
     assert "ctypes" not in flt.engine, flt.engine
-    assert codegen.pycall_source() is not None
 
 
 def test_without_cpython_headers_the_call_goes_through_ctypes_step_for_step(
