@@ -17,6 +17,7 @@ import pytest
 
 from pcbf_rt.bench import measure, methods, scenarios, stats
 from pcbf_rt.filter import SafetyFilter
+from pcbf_rt.native import codegen
 
 ROOT = Path(__file__).resolve().parents[1]
 FIELDS = {"scenario": str, "method": str, "n": int, "p50_us": float, "p90_us": float,
@@ -86,6 +87,8 @@ def test_cli_tiny_run_writes_json_and_markdown(tmp_path: Path) -> None:
     assert {"native_vs_floor", "tail", "compile_first", "compile_cached", "alloc_growth"} <= kinds
     comp = doc["compile"]
     assert comp["runtime_compiled"] is True and comp["cache_entries_at_start"] == 0
+    assert comp["call_builtin_s"] > 0.0  # built in the cold phase, not in a model's filter
+    assert (comp["call_builtin_error"] is None) == (codegen.pycall_source() is not None)
     assert [(m["first_compiled"], m["cached_compiled"]) for m in comp["models"]] == \
         [(True, False)]
     text = md.read_text()

@@ -187,7 +187,15 @@ def test_compile_table_has_a_row_per_model_with_its_error() -> None:
            "cached_native_s": None, "model_object_bytes": None, "error": "cc timed out"}
     lines = tables.compile_table({"runtime_build_s": 0.738, "runtime_compiled": True,
                                   "models": [ok, bad]})
-    assert "0.74 s (compiled: True)" in lines[0]
+    assert "0.74 s (compiled: True)." in lines[0] and "builtin" not in lines[0]
+    with_builtin = tables.compile_table({"runtime_build_s": 0.738, "runtime_compiled": True,
+                                         "call_builtin_s": 0.254, "call_builtin_error": None,
+                                         "models": [ok]})
+    assert with_builtin[0].endswith("The call's builtin (once per interpreter): 0.25 s.")
+    missing = tables.compile_table({"runtime_build_s": 0.738, "runtime_compiled": True,
+                                    "call_builtin_s": 0.001, "models": [ok],
+                                    "call_builtin_error": "no Python.h"})
+    assert missing[0].endswith("0.00 s (no Python.h).")
     rows = check_shape(lines)
     assert rows[0]["rows × n_z"] == "9 × 3" and rows[0]["model object kB"] == "27"
     assert rows[0]["error"] == "" and rows[1]["error"] == "cc timed out"

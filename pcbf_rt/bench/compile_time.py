@@ -4,7 +4,8 @@ Two worker processes share a cache directory (``$PCBF_RT_CACHE``) that is empty 
 first starts:
 
 * ``cold``: builds the runtime first (:func:`pcbf_rt.native.build.build` on the runtime's
-  source: compiled once per pcbf_rt build and compiler, shared by every model), then for each
+  source: compiled once per pcbf_rt build and compiler, shared by every model) and the call's
+  builtin (:mod:`pcbf_rt.native.pycall`: once per interpreter), then for each
   model constructs ``SafetyFilter(model, engine="native")``: its model build (CasADi's code
   generation, the C compiler, loading) is a first filter of a new model;
 * ``cached``: a fresh process constructs the same filters again; every shared object now
@@ -83,9 +84,14 @@ def run_compile(plan: dict[str, Any]) -> dict[str, Any]:
                            "cache_entries_at_start": len(list(root.glob("*.so")))
                            if root.exists() else 0, "pid": os.getpid()}
     if plan["phase"] == "cold":
+        from pcbf_rt.native.pycall import call_builtin
+
         t0 = time.perf_counter()
         rt = build(runtime_source())
         out["runtime"] = {"seconds": time.perf_counter() - t0, "compiled": rt.compiled}
+        t0 = time.perf_counter()
+        why = call_builtin()
+        out["call_builtin"] = {"seconds": time.perf_counter() - t0, "error": why}
     out["models"] = [_one(name) for name in plan["models"]]
     return {"compile": out}
 
@@ -107,6 +113,8 @@ def summarize(cold: dict[str, Any], cached: dict[str, Any]) -> dict[str, Any]:
                        "python_constructor_s": m.get("python_constructor_s"),
                        "model_object_bytes": m.get("model_object_bytes"),
                        "error": m.get("error") or c.get("error")})
+    builtin = cold.get("call_builtin", {})
     return {"runtime_build_s": cold["runtime"]["seconds"],
             "runtime_compiled": cold["runtime"]["compiled"],
+            "call_builtin_s": builtin.get("seconds"), "call_builtin_error": builtin.get("error"),
             "cache_entries_at_start": cold["cache_entries_at_start"], "models": models}

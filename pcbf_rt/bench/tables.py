@@ -154,8 +154,14 @@ def marginal_lines(marg: dict[str, Any]) -> list[str]:
 
 def compile_table(comp: dict[str, Any]) -> list[str]:
     """First filter of a new model and a cached one, per model [s]."""
+    builtin = ""
+    if comp.get("call_builtin_s") is not None:
+        err = comp.get("call_builtin_error")
+        builtin = (f" The call's builtin (once per interpreter): "
+                   f"{comp['call_builtin_s']:.2f} s" + (f" ({err})." if err else "."))
     lines = [f"Runtime build (once per pcbf_rt build and compiler, shared by every model): "
-             f"{comp['runtime_build_s']:.2f} s (compiled: {comp['runtime_compiled']}).", "",
+             f"{comp['runtime_build_s']:.2f} s (compiled: {comp['runtime_compiled']})."
+             + builtin, "",
              "| model | rows × n_z | first: constructor s | first: native engine s | first: "
              "model build s | cached: constructor s | cached: native engine s | Python "
              "engine constructor s | model object kB | error |",

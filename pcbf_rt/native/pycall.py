@@ -64,6 +64,12 @@ def module() -> ModuleType:
     return got
 
 
+def call_builtin() -> str | None:
+    """Build or load the builtin now; why it cannot run (None when it can)."""
+    got = _module()
+    return got if isinstance(got, str) else None
+
+
 def bind(flt: Any) -> NativeCall:
     """``flt``'s call, on the buffers and the step its native engine is bound to.
 
