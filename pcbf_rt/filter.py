@@ -27,14 +27,13 @@ from pcbf_rt.arguments import check_measured, check_time, check_vector
 from pcbf_rt.backends.base import Backend, SolverOptions, make_backend
 from pcbf_rt.constraints.base import FloatArray
 from pcbf_rt.errors import InputError, NativeEngineWarning, ProblemError, UnsafeError
-from pcbf_rt.filter_native import NativeSteps
+from pcbf_rt.filter_native import _OPTIMAL, NativeSteps
 from pcbf_rt.filter_parts import compile_parts
 from pcbf_rt.record import InfeasiblePolicy, StepRecord, StepStatus
 
 __all__ = ["ENGINES", "SafetyFilter"]
 
 _INF = math.inf
-_OPTIMAL = StepStatus.OPTIMAL  # looked up once: an enum member lookup is slow on the hot path
 ENGINES = ("auto", "native", "python")
 """``auto``: native where it can run, else Python (saying why); ``native``: native or a
 ``ProblemError``; ``python``: the reference engine."""

@@ -52,18 +52,6 @@ def _module() -> ModuleType | str:
     return module
 
 
-def module() -> ModuleType:
-    """The builtin's module (a failure is not retried within the process).
-
-    Raises:
-        BuildError: Why it cannot run (no CPython headers, a compiler error, a bad entry).
-    """
-    got = _module()
-    if isinstance(got, str):
-        raise BuildError(got)
-    return got
-
-
 def call_builtin() -> str | None:
     """Build or load the builtin now; why it cannot run (None when it can)."""
     got = _module()
@@ -74,14 +62,18 @@ def bind(flt: Any) -> NativeCall:
     """``flt``'s call, on the buffers and the step its native engine is bound to.
 
     Raises:
-        BuildError: Why the builtin cannot run here.
+        BuildError: Why the builtin cannot run here (a failure is not retried within the
+            process).
     """
+    module = _module()
+    if isinstance(module, str):
+        raise BuildError(module)
     nat = flt._native
     rt = nat.runtime
     step = C.cast(getattr(rt.lib, f"{rt.prefix}step_py"), C.c_void_p).value
     snap, spec = flt._snap, flt._spec
     k_next = snap[spec.k_next]
-    call: NativeCall = module().bind(
+    call: NativeCall = module.bind(
         step, nat.handle.value, flt._x.ctypes.data, flt._n_x, flt._uref.ctypes.data,
         flt._n_u, flt._w.ctypes.data, flt._n_w, flt._t.ctypes.data, flt._k.ctypes.data,
         k_next.ctypes.data, k_next.size, snap.copy)

@@ -131,17 +131,8 @@ static PyObject *bind(PyObject *module, PyObject *args) {
     return fn;
 }
 
-static const char *digest(void) { return PCBF_DIGEST; }
-
-static PyObject *py_digest(PyObject *module, PyObject *unused) {
-    (void)module;
-    (void)unused;
-    return PyUnicode_FromString(digest());
-}
-
 static PyMethodDef METHODS[] = {
     {"bind", bind, METH_VARARGS, "bind(...): a filter's native call (module doc)"},
-    {"digest", py_digest, METH_NOARGS, "the cache entry's name"},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef MODULE = {PyModuleDef_HEAD_INIT, PCBF_PY_STR(PCBF_PY_MODULE),
@@ -151,4 +142,4 @@ static struct PyModuleDef MODULE = {PyModuleDef_HEAD_INIT, PCBF_PY_STR(PCBF_PY_M
 PyMODINIT_FUNC PCBF_PY_CAT(PyInit_, PCBF_PY_MODULE)(void) { return PyModule_Create(&MODULE); }
 
 /* The cache entry's name, for pcbf_rt/native/build.py's check before the module loads. */
-__attribute__((visibility("default"))) const char *PCBF_PY_DIGEST(void) { return digest(); }
+__attribute__((visibility("default"))) const char *PCBF_PY_DIGEST(void) { return PCBF_DIGEST; }
